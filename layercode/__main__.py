@@ -1,0 +1,3 @@
+from layercode.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,127 @@
+"""Safe image reading: header checks first, then a full decode to uint8 RGB and alpha.
+
+Every problem (missing, unreadable, truncated, too large, unsupported mode) becomes a
+:class:`layercode.errors.LayerCodeError` that says what is wrong and what to do.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from layercode.errors import LayerCodeError
+
+MAX_PIXELS = 100_000_000
+"""Largest image (width × height) read; larger ones are refused before decoding (pixel bombs)."""
+
+
+@dataclass
+class Photo:
+    """A decoded photo: ``rgb`` (H×W×3 uint8), ``alpha`` (H×W float32 in [0, 1]) or None,
+    ``grey`` True when the file had no colour channels."""
+
+    rgb: np.ndarray
+    alpha: np.ndarray | None
+    grey: bool = False
+
+
+def _scale_to_uint8(array: np.ndarray) -> np.ndarray:
+    if array.dtype == np.uint8:
+        return array
+    if array.dtype == np.uint16 or array.dtype.kind in "iu":
+        top = 65535.0 if array.max(initial=0) > 255 else 255.0
+        return np.clip(array.astype(np.float32) * (255.0 / top), 0, 255).round().astype(np.uint8)
+    if array.dtype.kind == "f":
+        top = 1.0 if np.nanmax(array, initial=0) <= 1.0 else 255.0
+        return np.clip(np.nan_to_num(array) * (255.0 / top), 0, 255).round().astype(np.uint8)
+    if array.dtype == np.bool_:
+        return array.astype(np.uint8) * 255
+    raise LayerCodeError(f"unsupported pixel type {array.dtype}")
+
+
+def photo_from_array(image: np.ndarray, alpha: np.ndarray | None = None) -> Photo:
+    """Normalise an array (H×W grey, H×W×3 RGB or H×W×4 RGBA; uint8, uint16 or float in [0, 1])."""
+    image = np.asarray(image)
+    if image.ndim not in (2, 3) or image.size == 0:
+        raise LayerCodeError(f"an image must be H×W, H×W×3 or H×W×4 (got shape {image.shape})")
+    if image.ndim == 3 and image.shape[2] not in (1, 2, 3, 4):
+        raise LayerCodeError(f"an image must have 1–4 channels (got {image.shape[2]})")
+    image = _scale_to_uint8(image)
+    grey = image.ndim == 2 or image.shape[2] <= 2
+    if image.ndim == 2:
+        image = image[:, :, None]
+    if image.shape[2] in (2, 4) and alpha is None:
+        alpha = image[:, :, -1]
+    colour = image[:, :, :3] if image.shape[2] >= 3 else np.repeat(image[:, :, :1], 3, axis=2)
+    if alpha is not None:
+        alpha = np.asarray(alpha)
+        if alpha.shape != colour.shape[:2]:
+            raise LayerCodeError(f"alpha shape {alpha.shape} does not match image {colour.shape[:2]}")
+        alpha = _scale_to_uint8(alpha).astype(np.float32) / 255.0
+        if alpha.min() >= 1.0:
+            alpha = None
+    return Photo(np.ascontiguousarray(colour), alpha, grey)
+
+
+def read_photo(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> Photo:
+    """Read an image file safely (any format Pillow reads; 8/16-bit, grey, palette, RGBA).
+
+    The size is read from the header and checked against ``max_pixels`` before any pixel
+    is decoded; truncated files are refused rather than read half-grey.
+    """
+    from PIL import Image, UnidentifiedImageError
+
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise LayerCodeError(f"{path}: no such file", "check the path")
+    if os.path.isdir(path):
+        raise LayerCodeError(f"{path} is a folder, not an image", "give image files, e.g. photos/*.png")
+    if not os.access(path, os.R_OK):
+        raise LayerCodeError(f"{path}: permission denied", "make the file readable")
+    if os.path.getsize(path) == 0:
+        raise LayerCodeError(f"{path} is empty (0 bytes)", "give a PNG or JPEG photo")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            with Image.open(path) as img:
+                width, height = img.size
+                if width * height > max_pixels:
+                    raise LayerCodeError(
+                        f"{path} is {width}×{height} = {width * height / 1e6:.0f} Mpx, over the "
+                        f"{max_pixels / 1e6:.0f} Mpx limit (a decompression bomb?)",
+                        "resize the photo; a few Mpx are enough to decode",
+                    )
+                if width == 0 or height == 0:
+                    raise LayerCodeError(f"{path} has no pixels ({width}×{height})")
+                img.load()
+                array = _pil_to_array(img)
+    except LayerCodeError:
+        raise
+    except UnidentifiedImageError:
+        raise LayerCodeError(f"{path} is not an image file Pillow can read", "give a PNG or JPEG photo") from None
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning):
+        raise LayerCodeError(f"{path} is too large to read safely (a decompression bomb?)",
+                             "resize the photo; a few Mpx are enough to decode") from None
+    except (OSError, SyntaxError, ValueError, EOFError) as exc:
+        raise LayerCodeError(f"{path} cannot be read: {exc}",
+                             "the file is damaged or truncated; copy or export it again") from None
+    return photo_from_array(array)
+
+
+def _pil_to_array(img) -> np.ndarray:
+    mode = img.mode
+    if mode in ("1", "L", "LA", "RGB", "RGBA"):
+        return np.asarray(img)
+    if mode in ("I;16", "I;16B", "I;16L", "I;16N"):
+        return np.asarray(img).astype(np.uint16)
+    if mode in ("I", "F"):
+        array = np.asarray(img)
+        if mode == "I":
+            array = array.astype(np.int64).clip(0, 65535).astype(np.uint16)
+        return array
+    if mode in ("P", "PA"):
+        return np.asarray(img.convert("RGBA"))
+    return np.asarray(img.convert("RGB"))

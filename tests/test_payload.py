@@ -1,0 +1,91 @@
+import random
+
+import pytest
+from hypothesis import assume, given, strategies as st
+
+from layercode.errors import LayerCodeError
+from layercode.payload import PayloadFormat, crc, decode_payload, encode_payload, formats_for_length, total_bits
+
+
+@st.composite
+def formats(draw):
+    check = draw(st.sampled_from(["none", "crc4", "crc8", "crc16"]))
+    bits = draw(st.integers(min_value=1, max_value=40))
+    ecc = draw(st.sampled_from([0, 2, 4]))
+    try:
+        return PayloadFormat(bits=bits, check=check, ecc_symbols=ecc)
+    except LayerCodeError:
+        assume(False)
+
+
+@given(formats(), st.data())
+def test_round_trip(fmt, data):
+    value = data.draw(st.integers(min_value=0, max_value=(1 << fmt.bits) - 1))
+    bits = encode_payload(value, fmt)
+    assert len(bits) == total_bits(fmt)
+    result = decode_payload(bits, fmt)
+    assert result.id == value
+    assert result.check == ("none" if fmt.is_raw else "ok")
+
+
+def test_raw_is_the_authors_layout():
+    # 24 bits, most significant bit first, no check bits
+    assert encode_payload(10061258, PayloadFormat.raw(24)) == format(10061258, "024b")
+    assert decode_payload(format(11065032, "024b"), PayloadFormat.raw(24)).id == 11065032
+
+
+def test_known_crc_values():
+    # CRC-8/ATM (poly 0x07, init 0) of the byte 0x31 ('1') is 0x97; CRC-16/XMODEM of '1' is 0x2672
+    assert crc(0x31, 8, "crc8") == 0x97
+    assert crc(0x31, 8, "crc16") == 0x2672
+
+
+@given(st.integers(min_value=0, max_value=(1 << 24) - 1), st.integers(min_value=0, max_value=31))
+def test_crc_detects_any_single_bit_error(value, position):
+    fmt = PayloadFormat(bits=24, check="crc8")
+    bits = list(encode_payload(value, fmt))
+    bits[position] = "1" if bits[position] == "0" else "0"
+    assert decode_payload("".join(bits), fmt).check == "failed"
+
+
+@given(st.integers(min_value=0, max_value=(1 << 24) - 1), st.randoms(use_true_random=False))
+def test_reed_solomon_corrects_two_symbols(value, rnd):
+    fmt = PayloadFormat(bits=24, check="crc8", ecc_symbols=4)
+    bits = list(encode_payload(value, fmt))
+    for symbol in rnd.sample(range(len(bits) // 4), 2):
+        for j in range(4):
+            if rnd.random() < 0.6:
+                bits[4 * symbol + j] = "1" if bits[4 * symbol + j] == "0" else "0"
+    result = decode_payload("".join(bits), fmt)
+    assert result.id == value and result.check == "ok"
+
+
+def test_reed_solomon_beyond_capacity_is_never_silently_accepted():
+    fmt = PayloadFormat(bits=24, check="crc8", ecc_symbols=2)
+    rnd = random.Random(4)
+    wrong = 0
+    for _ in range(500):
+        value = rnd.getrandbits(24)
+        bits = list(encode_payload(value, fmt))
+        for symbol in rnd.sample(range(len(bits) // 4), 3):
+            bits[4 * symbol] = "1" if bits[4 * symbol] == "0" else "0"
+        result = decode_payload("".join(bits), fmt)
+        wrong += result.id is not None and result.id != value
+    assert wrong <= 5  # the CRC catches what RS miscorrects (≈1/256 slips through)
+
+
+def test_id_too_large():
+    with pytest.raises(LayerCodeError, match="needs 25 bits"):
+        encode_payload(1 << 24, PayloadFormat(bits=24))
+
+
+def test_formats_for_length():
+    assert formats_for_length(32) == PayloadFormat(bits=24, check="crc8")
+    assert formats_for_length(24, check="none") == PayloadFormat.raw(24)
+    assert formats_for_length(8) is None
+
+
+@pytest.mark.parametrize("kwargs", [dict(bits=0), dict(check="md5"), dict(ecc_symbols=3), dict(bits=60, ecc_symbols=4)])
+def test_bad_formats(kwargs):
+    with pytest.raises(LayerCodeError):
+        PayloadFormat(**kwargs)
