@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from layercode.errors import LayerCodeError
 
 
 def _to_trimesh(vertices, faces):
+    import numpy as np
     import trimesh
 
     mesh = trimesh.Trimesh(vertices=np.asarray(vertices, float), faces=np.asarray(faces, np.int64), process=True)
@@ -23,12 +22,16 @@ def _to_trimesh(vertices, faces):
 
 
 def _from_manifold(solid):
+    import numpy as np
+
     result = solid.to_mesh()
     return _to_trimesh(np.asarray(result.vert_properties)[:, :3], np.asarray(result.tri_verts))
 
 
-def _grid_faces(rows: int, cols: int, wrap_rows: bool) -> np.ndarray:
+def _grid_faces(rows: int, cols: int, wrap_rows: bool):
     """Quads of a rows×cols vertex grid, columns closed around, rows closed if ``wrap_rows``."""
+    import numpy as np
+
     i, j = np.meshgrid(np.arange(rows if wrap_rows else rows - 1), np.arange(cols), indexing="ij")
     i1, j1 = (i + 1) % rows, (j + 1) % cols
     a, b, c, d = i * cols + j, i * cols + j1, i1 * cols + j1, i1 * cols + j
@@ -59,6 +62,8 @@ def vase(height: float = 60.0, radius: float = 18.0, lobes: int = 6, twist_deg: 
 
     ``radius`` is the widest radius in mm; the lobes turn by ``twist_deg`` from bottom to top.
     """
+    import numpy as np
+
     t = np.linspace(0.0, 1.0, rings)
     theta = np.linspace(0.0, 2 * math.pi, segments, endpoint=False)
     tt, th = np.meshgrid(t, theta, indexing="ij")
@@ -79,6 +84,8 @@ def vase(height: float = 60.0, radius: float = 18.0, lobes: int = 6, twist_deg: 
 def bracket(width: float = 60.0, depth: float = 40.0, height: float = 42.0, thickness: float = 6.0,
             hole_diameter: float = 6.5):
     """An L-shaped mounting bracket with bolt holes in both flanges and a slot (a CAD part)."""
+    import numpy as np
+
     from manifold3d import Manifold
 
     base = Manifold.cube([width, depth, thickness])
@@ -106,6 +113,8 @@ def cheese_wedge(length: float = 60.0, width: float = 30.0, height: float = 40.0
     The wedge is ``height`` tall at x = 0 and falls to 0 at x = ``length``; hole centres and radii
     are drawn from ``numpy.random.default_rng(seed)``. Loose fragments are dropped.
     """
+    import numpy as np
+
     from manifold3d import Manifold, OpType
 
     corners = np.array([[0, 0, 0], [length, 0, 0], [0, 0, height],
@@ -127,6 +136,8 @@ def cheese_wedge(length: float = 60.0, width: float = 30.0, height: float = 40.0
 def torus_knot(p: int = 2, q: int = 3, size: float = 50.0, tube_diameter: float = 7.0,
                samples: int = 600, segments: int = 32):
     """A (p, q) torus knot tube (a trefoil by default) about ``size`` mm across."""
+    import numpy as np
+
     s = np.linspace(0, 2 * math.pi, samples, endpoint=False)
     big, small = 0.3 * size, 0.14 * size
 
@@ -150,6 +161,8 @@ def torus_knot(p: int = 2, q: int = 3, size: float = 50.0, tube_diameter: float 
 
 
 def _centre_xy(mesh, bounds_xy=None):
+    import numpy as np
+
     low, high = mesh.bounds
     if bounds_xy is not None:
         (x0, x1), (y0, y1) = bounds_xy

@@ -17,9 +17,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from layercode.mesh import extent_along, load_mesh
+    from layercode.mesh import extent_along, resolve_mesh
 
-    mesh = load_mesh(args.mesh)
+    mesh = resolve_mesh(args.mesh)
     low, high = extent_along(mesh, args.axis)
     plan = plan_from_args(args, high - low)
     if args.output:

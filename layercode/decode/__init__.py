@@ -1,0 +1,221 @@
+"""Decoding LayerCode tags from one photo (paper §4, Appendix A).
+
+Stages, each a plain function in its own module:
+
+- :mod:`~layercode.decode.io` — safe reading → RGB uint8 + alpha;
+- :mod:`~layercode.decode.segment` — object mask, highlight/shadow rejection, black/white labels;
+- :mod:`~layercode.decode.regions` — regions, adjacency, normals, thickness samples;
+- :mod:`~layercode.decode.ratios` — per-edge log ratios, the log M mixture, markers;
+- :mod:`~layercode.decode.walk` — decoding paths, voting, early termination;
+- :mod:`~layercode.decode.overlay` — a picture of what was read.
+
+:func:`decode_image` runs them all at a working scale chosen from the estimated layer width.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from layercode import codec
+from layercode.decode import ratios, regions, segment, walk
+from layercode.decode.io import MAX_PIXELS, Photo, photo_from_array, read_photo
+from layercode.decode.result import DecodeResult
+from layercode.payload import PayloadFormat, decode_payload, formats_for_length, total_bits
+
+__all__ = ["decode_image", "decode_file", "DecodeResult", "Settings", "read_photo", "photo_from_array"]
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Tunable constants of the decoder (units in the names; ``_px`` at the working scale)."""
+
+    probe_side_px: int = 512          # long side of the first, coarse look
+    target_width_px: float = 10.0     # mean stripe width wanted at the working scale
+    max_upscale: float = 4.0
+    min_stripe_px: float = 2.0        # narrower stripes at full resolution: refuse
+    min_separation: float = 1.5       # colour clusters closer than this (pooled σ): no two colours
+    per_edge: int = 48                # thickness samples per region pair
+    delta: float = 0.35               # direction agreement of consecutive steps (paper's Δ)
+    min_paths: int = 64               # early termination: paths before the agreement check (K)
+    agree: float = 0.8                # early termination: per-bit agreement
+    max_paths: int = 3000
+    max_expansions: int = 60000
+    accept_paths: int = 3             # abstain with fewer agreeing paths
+    accept_agreement: float = 0.7     # abstain when a bit is less certain
+    accept_share: float = 0.34        # abstain when the length is not the clear favourite
+    accept_confidence: float = 0.5
+
+
+def _no_tag(reason: str, start: float, stages: dict, detail=None) -> DecodeResult:
+    return DecodeResult(False, reason=reason, seconds=time.perf_counter() - start, stages=stages, detail=detail)
+
+
+def _resize(array: np.ndarray, scale: float) -> np.ndarray:
+    if abs(scale - 1.0) < 1e-6:
+        return array
+    h, w = array.shape[:2]
+    size = (max(1, int(round(w * scale))), max(1, int(round(h * scale))))
+    return cv2.resize(array, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC)
+
+
+def _labels_at(photo: Photo, scale: float, model, settings: Settings, width_px: float | None):
+    rgb = _resize(photo.rgb, scale)
+    alpha = None if photo.alpha is None else _resize(photo.alpha, scale)
+    mask = segment.foreground_mask(rgb, alpha, erode_px=1)
+    lab = segment.to_lab(rgb)
+    mask = segment.reject_highlights_shadows(lab[..., 0], mask)
+    shading = 4 * (width_px or 8.0)
+    feats = segment.colour_features(rgb, lab, photo.grey, shading)
+    if model is None:
+        if mask.sum() < 50:
+            return rgb, mask, None, None
+        model = segment.fit_colour_model(feats[mask], lab[..., 0][mask])
+        if model is None:
+            return rgb, mask, None, None
+    labels = segment.label_colours(feats, model, mask, smooth=3)
+    return rgb, mask, model, labels
+
+
+def _formats(bits: int | None, check: str, ecc_symbols: int):
+    """(accept(length) predicate, format for a length) for a hint or an open length."""
+    if bits is not None:
+        fmt = PayloadFormat(bits=bits, check=check, ecc_symbols=ecc_symbols)
+        n = total_bits(fmt)
+        return (lambda L: L == n), (lambda L: fmt if L == n else None)
+
+    def fmt_for(L: int):
+        if L < 4:
+            return None
+        return formats_for_length(L, check, ecc_symbols)
+
+    return (lambda L: fmt_for(L) is not None), fmt_for
+
+
+def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, bits: int | None = None,
+                 check: str = "crc8", ecc_symbols: int = 0, M: float | None = None, N: float = codec.DEFAULT_N,
+                 settings: Settings = Settings(), keep_detail: bool = False) -> DecodeResult:
+    """Decode the LayerCode tag in one photo.
+
+    ``image``: H×W×3 RGB (or grey, RGBA; uint8/uint16/float) or a :class:`Photo`; ``alpha``
+    optional H×W object mask. ``bits``: number of ID bits if known (a hint; without it the
+    string length is found between markers and the format with ``check``/``ecc_symbols``
+    that matches is used; ``check="none"`` and no ECC is the authors' raw layout). ``M``:
+    bit-1 ratio if known (default: estimated from the photo); ``N``: marker thickness in h.
+    The result abstains (``found`` False, with a ``reason``) rather than guess.
+    """
+    photo = image if isinstance(image, Photo) else photo_from_array(image, alpha)
+    start = time.perf_counter()
+    stages: dict = {}
+    accept, fmt_for = _formats(bits, check, ecc_symbols)
+    h0, w0 = photo.rgb.shape[:2]
+
+    # 1. A coarse look: colours, object, stripe width.
+    probe = min(1.0, settings.probe_side_px / max(h0, w0))
+    _, mask, model, labels = _labels_at(photo, probe, None, settings, None)
+    if labels is None:
+        return _no_tag("no object in the photo (empty scene)", start, stages)
+    stages["colour_separation"] = round(model.d, 2)
+    if model.d < settings.min_separation:
+        return _no_tag("the object does not show two distinct colours", start, stages)
+    width_probe = regions.layer_width(labels)
+    if not math.isfinite(width_probe):
+        return _no_tag("no stripes: the object shows no layer boundaries", start, stages)
+    width_full = width_probe / probe
+    stages["layer_width_px"] = round(width_full, 2)
+    if width_full < settings.min_stripe_px:
+        return _no_tag(f"stripes are {width_full:.1f} px wide: too fine to read", start, stages)
+
+    # 2. The working scale.
+    scale = min(settings.max_upscale, settings.target_width_px / width_full)
+    stages["scale"] = round(scale, 3)
+    if abs(scale - probe) > 1e-3:
+        rgb, mask, model, labels = _labels_at(photo, scale, model, settings, settings.target_width_px)
+    width = regions.layer_width(labels)
+    if not math.isfinite(width):
+        return _no_tag("no stripes at the working scale", start, stages)
+
+    # 3. Regions, edges, thickness ratios.
+    reg = regions.label_regions(labels, min_area=max(4, int(0.15 * width * width)))
+    samples = regions.thickness_samples(reg.ids, labels, sigma=max(1.0, width / 4), max_len=8 * width,
+                                        per_edge=settings.per_edge)
+    edges = ratios.edge_table(samples)
+    stages.update(regions=reg.count, edges=len(edges))
+    good = np.isfinite(edges.r) & (edges.n >= 3)
+    if M is None:
+        mix = ratios.fit_log_m(edges.r[good], np.minimum(edges.n[good], 20))
+        if mix is None:
+            return _no_tag("too few layer boundaries to measure thickness ratios", start, stages)
+        log_m = mix.log_m
+        stages["M_estimate"] = round(mix.M, 3)
+    else:
+        log_m = math.log(M)
+    log_n = math.log(N)
+    if log_m >= log_n - 0.1:
+        return _no_tag(f"estimated M = {math.exp(log_m):.2f} is not below the marker ratio N = {N}", start, stages)
+    markers = ratios.find_markers(edges, reg.count, log_m, log_n)
+    stages["markers"] = int(len(markers))
+    detail = dict(scale=scale, regions=reg, labels=labels) if keep_detail else None
+    if len(markers) == 0:
+        return _no_tag("no marker layer found", start, stages, detail)
+
+    # 4. Paths, votes.
+    graph = walk.build_graph(edges)
+    rule = walk.StepRule(log_m, log_n)
+    max_pairs = total_bits(PayloadFormat(bits, check, ecc_symbols)) + 2 if bits is not None else 130
+    groups, examined = walk.collect_paths(
+        graph, [int(m) for m in markers], rule, accept, delta=settings.delta, max_pairs=max_pairs,
+        min_paths=settings.min_paths, agree=settings.agree, max_paths=settings.max_paths,
+        max_expansions=settings.max_expansions)
+    total = sum(len(v) for v in groups.values())
+    stages.update(paths_examined=examined, paths_framed=total,
+                  lengths={int(k): len(v) for k, v in sorted(groups.items(), key=lambda kv: -len(kv[1]))[:5]})
+    if total == 0:
+        return _no_tag("no complete path between two markers", start, stages, detail)
+
+    best = None
+    for length in sorted(groups, key=lambda L: -len(groups[L]))[:3]:
+        fmt = fmt_for(length)
+        v = walk.vote(groups[length])
+        payload = decode_payload(v.bits, fmt)
+        share = v.count / total
+        conf = v.min_agreement * share * (1 - 0.5 ** v.count)
+        cand = (payload.check != "failed", conf, length, fmt, v, payload, share)
+        if best is None or cand[:2] > best[:2]:
+            best = cand
+    passed, conf, length, fmt, v, payload, share = best
+    if detail is not None:
+        detail["paths"] = v.paths
+    result = DecodeResult(False, bits=v.bits, id=payload.id, check=payload.check, confidence=conf,
+                          paths=v.count, format=fmt.to_dict(), stages=stages, detail=detail)
+    stages.update(min_agreement=round(v.min_agreement, 3), share=round(share, 3))
+    reasons = []
+    if payload.check == "failed":
+        reasons.append("the check bits do not match")
+    if v.count < settings.accept_paths:
+        reasons.append(f"only {v.count} path(s) agree")
+    if v.min_agreement < settings.accept_agreement:
+        reasons.append(f"a bit is uncertain (agreement {v.min_agreement:.2f})")
+    if share < settings.accept_share:
+        reasons.append(f"paths disagree on the length ({share:.0%} read {length} bits)")
+    if conf < settings.accept_confidence:
+        reasons.append(f"confidence {conf:.2f} too low")
+    result.found = not reasons
+    result.reason = "; ".join(reasons)
+    if not result.found:
+        result.id = None
+    result.seconds = time.perf_counter() - start
+    return result
+
+
+def decode_file(path: str | os.PathLike, *, max_pixels: int = MAX_PIXELS, **kwargs) -> DecodeResult:
+    """Read ``path`` safely and decode it (see :func:`decode_image`); ``seconds`` excludes reading."""
+    photo = read_photo(path, max_pixels=max_pixels)
+    result = decode_image(photo, **kwargs)
+    result.file = os.fspath(path)
+    return result

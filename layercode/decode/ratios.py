@@ -1,0 +1,147 @@
+"""Edge thickness ratios, the two-mode mixture that estimates log M, and the markers (§4.1).
+
+All ratios are natural logs: ``r = log h_b − log h_a`` for the edge from region a to b.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from layercode.decode.regions import Samples
+
+
+@dataclass
+class Edges:
+    """Adjacent region pairs ``a`` < ``b`` (int arrays, one row per edge).
+
+    ``r``: median log ratio log h_b − log h_a over the samples where neither side was censored
+    (NaN when none); ``n``: how many; ``spread``: their median absolute deviation;
+    ``b_thicker`` / ``a_thicker``: median of log h_b − log h_a (resp. its negative) including
+    the samples where only the thicker side was censored (lower bounds), for marker tests;
+    ``v``: unit mean normal from a into b (x, y); ``length``: boundary points sampled.
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    r: np.ndarray
+    n: np.ndarray
+    spread: np.ndarray
+    b_thicker: np.ndarray
+    a_thicker: np.ndarray
+    v: np.ndarray
+    length: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.a)
+
+
+def _group_median(key: np.ndarray, value: np.ndarray, groups: int) -> tuple[np.ndarray, np.ndarray]:
+    """Median of ``value`` per integer ``key`` in [0, groups); returns (median, count)."""
+    med = np.full(groups, np.nan)
+    count = np.bincount(key, minlength=groups)
+    if len(key) == 0:
+        return med, count
+    order = np.lexsort((value, key))
+    k, v = key[order], value[order]
+    starts = np.r_[0, np.cumsum(count)[:-1]]
+    has = count > 0
+    lo = starts[has] + (count[has] - 1) // 2
+    hi = starts[has] + count[has] // 2
+    med[has] = (v[lo] + v[hi]) / 2
+    return med, count
+
+
+def edge_table(samples: Samples, min_points: int = 3) -> Edges:
+    """Aggregate thickness samples per region pair (edges with fewer than ``min_points``
+    boundary points are dropped)."""
+    if len(samples) == 0:
+        empty = np.zeros(0)
+        return Edges(empty.astype(int), empty.astype(int), empty, empty.astype(int), empty, empty, empty,
+                     np.zeros((0, 2)), empty.astype(int))
+    pair = samples.a.astype(np.int64) * (int(samples.b.max()) + 1) + samples.b
+    uniq, edge, length = np.unique(pair, return_inverse=True, return_counts=True)
+    m = len(uniq)
+    a = (uniq // (int(samples.b.max()) + 1)).astype(np.int64)
+    b = (uniq % (int(samples.b.max()) + 1)).astype(np.int64)
+    ok = (samples.h_a > 0) & (samples.h_b > 0) & (samples.next_a != samples.b) & (samples.next_b != samples.a)
+    r_s = np.log(np.maximum(samples.h_b, 1e-3)) - np.log(np.maximum(samples.h_a, 1e-3))
+    both = ok & ~samples.cens_a & ~samples.cens_b
+    r, n = _group_median(edge[both], r_s[both], m)
+    dev, _ = _group_median(edge[both], np.abs(r_s[both] - r[edge[both]]), m)
+    sel_b = ok & ~samples.cens_a
+    b_thicker, _ = _group_median(edge[sel_b], r_s[sel_b], m)
+    sel_a = ok & ~samples.cens_b
+    a_thicker, _ = _group_median(edge[sel_a], -r_s[sel_a], m)
+    v = np.stack([np.bincount(edge, samples.normal[:, 0], m), np.bincount(edge, samples.normal[:, 1], m)], 1)
+    v /= np.linalg.norm(v, axis=1, keepdims=True) + 1e-12
+    keep = length >= min_points
+    return Edges(a[keep], b[keep], r[keep], n[keep], dev[keep], b_thicker[keep], a_thicker[keep], v[keep],
+                 length[keep])
+
+
+@dataclass
+class Mixture:
+    """The fitted mixture of |log ratio| values: a half-normal at 0 (``sigma0``, bit 0), a
+    normal at ``log_m`` (``sigma1``, bit 1) with weight ``weight1``, and an outlier share."""
+
+    log_m: float
+    sigma0: float
+    sigma1: float
+    weight1: float
+    outliers: float
+    loglik: float
+
+    @property
+    def M(self) -> float:
+        return float(np.exp(self.log_m))
+
+
+def fit_log_m(values: np.ndarray, weights: np.ndarray | None = None, iterations: int = 60) -> Mixture | None:
+    """Maximum-likelihood fit of the |log ratio| mixture (no prior on M).
+
+    Several starts for log M between 0.2 and 1.2 are tried and the best likelihood is kept.
+    A uniform outlier component absorbs markers and gross errors. None with < 8 values.
+    """
+    x = np.abs(np.asarray(values, np.float64))
+    w = np.ones_like(x) if weights is None else np.asarray(weights, np.float64)
+    keep = np.isfinite(x)
+    x, w = x[keep], w[keep]
+    if len(x) < 8:
+        return None
+    top = max(float(x.max()), 1e-3)
+    best = None
+    for start in (0.25, 0.4, 0.55, 0.7, 0.9, 1.1):
+        mu, s0, s1, pi = start, start / 4, start / 4, np.array([0.45, 0.45, 0.1])
+        for _ in range(iterations):
+            p0 = pi[0] * 2 * np.exp(-0.5 * (x / s0) ** 2) / (s0 * np.sqrt(2 * np.pi))
+            p1 = pi[1] * np.exp(-0.5 * ((x - mu) / s1) ** 2) / (s1 * np.sqrt(2 * np.pi))
+            p2 = np.full_like(x, pi[2] / top)
+            total = p0 + p1 + p2 + 1e-300
+            g = np.stack([p0, p1, p2]) / total * w
+            nk = g.sum(1) + 1e-12
+            pi = np.clip(nk / nk.sum(), 0.01, None)
+            pi /= pi.sum()
+            mu = float(np.clip((g[1] * x).sum() / nk[1], 0.15, 1.6))
+            s0 = float(np.clip(np.sqrt((g[0] * x * x).sum() / nk[0]), 0.02, mu / 2.5))
+            s1 = float(np.clip(np.sqrt((g[1] * (x - mu) ** 2).sum() / nk[1]), 0.02, mu / 2.5))
+        loglik = float((w * np.log(total)).sum())
+        if best is None or loglik > best.loglik:
+            best = Mixture(mu, s0, s1, float(pi[1]), float(pi[2]), loglik)
+    return best
+
+
+def marker_threshold(log_m: float, log_n: float) -> float:
+    """|log ratio| above which a neighbour is a marker: midway between log M and log N."""
+    return max((log_m + log_n) / 2, 1.25 * log_m)
+
+
+def find_markers(edges: Edges, regions_count: int, log_m: float, log_n: float) -> np.ndarray:
+    """Region ids that are markers: thicker than a neighbour by more than the marker threshold
+    (censored marches count as lower bounds, so a marker cut by the silhouette still counts)."""
+    thr = marker_threshold(log_m, log_n)
+    marked = np.zeros(regions_count + 1, bool)
+    marked[edges.b[np.nan_to_num(edges.b_thicker, nan=-9) > thr]] = True
+    marked[edges.a[np.nan_to_num(edges.a_thicker, nan=-9) > thr]] = True
+    return np.nonzero(marked)[0]

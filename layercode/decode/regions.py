@@ -1,0 +1,188 @@
+"""The region graph of the paper's §4.1: flood-filled regions, their adjacency, boundary
+pixels with normals and per-boundary-pixel thickness samples.
+
+Thickness is measured along the boundary normal: from a boundary point, march across each
+of the two regions until the next region is entered; a march that leaves the object (into
+unused pixels) gives only a lower bound and is flagged as censored.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from layercode.decode.segment import BLACK, WHITE
+
+
+@dataclass
+class Regions:
+    """``ids`` (int32 H×W, 0 = none), and per region id (index 0 unused): ``colour`` (1/2),
+    ``area`` (px) and ``centroid`` ((x, y) px)."""
+
+    ids: np.ndarray
+    colour: np.ndarray
+    area: np.ndarray
+    centroid: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return len(self.colour) - 1
+
+
+def label_regions(labels: np.ndarray, min_area: int = 4) -> Regions:
+    """Flood-fill (4-connected) the black and the white pixels into regions of at least
+    ``min_area`` px; smaller specks become id 0."""
+    ids = np.zeros(labels.shape, np.int32)
+    colour, area, centroid = [0], [0], [(0.0, 0.0)]
+    next_id = 1
+    for value in (BLACK, WHITE):
+        n, comp, stats, cents = cv2.connectedComponentsWithStats((labels == value).astype(np.uint8), connectivity=4)
+        sizes = stats[:, cv2.CC_STAT_AREA]
+        keep = sizes >= min_area
+        keep[0] = False
+        new = np.zeros(n, np.int32)
+        new[keep] = np.arange(next_id, next_id + int(keep.sum()), dtype=np.int32)
+        ids += new[comp]
+        next_id += int(keep.sum())
+        colour += [value] * int(keep.sum())
+        area += sizes[keep].tolist()
+        centroid += [tuple(c) for c in cents[keep]]
+    return Regions(ids, np.array(colour, np.int8), np.array(area, np.int64), np.array(centroid, np.float64))
+
+
+def boundary_pairs(ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """4-neighbour pixel pairs lying in two different regions.
+
+    Returns (p, q): int32 arrays n×2 of (y, x) with ``ids[p] != ids[q]``, both non-zero.
+    """
+    out_p, out_q = [], []
+    for dy, dx in ((0, 1), (1, 0)):
+        a = ids[: ids.shape[0] - dy, : ids.shape[1] - dx]
+        b = ids[dy:, dx:]
+        ys, xs = np.nonzero((a != b) & (a > 0) & (b > 0))
+        p = np.stack([ys, xs], 1).astype(np.int32)
+        out_p.append(p)
+        out_q.append(p + np.array([dy, dx], np.int32))
+    return np.concatenate(out_p), np.concatenate(out_q)
+
+
+def layer_width(labels: np.ndarray) -> float:
+    """Mean width (px) of the black and white stripes, from used area / boundary length.
+
+    For straight stripes of width w, 4-neighbour boundary pairs per pixel average 4/(π w).
+    """
+    used = labels > 0
+    area = float(used.sum())
+    pairs = 0
+    for dy, dx in ((0, 1), (1, 0)):
+        a = labels[: labels.shape[0] - dy, : labels.shape[1] - dx]
+        b = labels[dy:, dx:]
+        pairs += int(((a != b) & (a > 0) & (b > 0)).sum())
+    if pairs == 0:
+        return float("inf")
+    return 4.0 / np.pi * area / pairs
+
+
+def normal_field(labels: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors (nx, ny), float32 H×W, pointing from white towards black: the gradient
+    of the Gaussian-smoothed (``sigma`` px) black-minus-white indicator."""
+    f = (labels == BLACK).astype(np.float32) - (labels == WHITE).astype(np.float32)
+    f = cv2.GaussianBlur(f, (0, 0), sigma)
+    gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3)
+    norm = np.sqrt(gx * gx + gy * gy) + 1e-12
+    return gx / norm, gy / norm
+
+
+@dataclass
+class Samples:
+    """Thickness samples at boundary points, one row per point between regions ``a`` < ``b``.
+
+    ``point`` (x, y) px; ``normal`` unit (x, y) from a into b; ``h_a``, ``h_b`` thickness (px)
+    of a and b measured along the normal; ``cens_a``/``cens_b`` True where the march left the
+    object (the thickness is then a lower bound); ``next_a``/``next_b`` the region reached at
+    the far side (0 when censored).
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    point: np.ndarray
+    normal: np.ndarray
+    h_a: np.ndarray
+    h_b: np.ndarray
+    cens_a: np.ndarray
+    cens_b: np.ndarray
+    next_a: np.ndarray
+    next_b: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.a)
+
+
+def pick_per_edge(a: np.ndarray, b: np.ndarray, limit: int, seed: int = 0) -> np.ndarray:
+    """Indices of at most ``limit`` random pairs per region pair (a, b)."""
+    rng = np.random.default_rng(seed)
+    key = a.astype(np.int64) * (int(b.max(initial=0)) + 1) + b
+    order = np.lexsort((rng.random(len(key)), key))
+    sorted_key = key[order]
+    starts = np.r_[0, np.nonzero(np.diff(sorted_key))[0] + 1]
+    rank = np.arange(len(key)) - np.repeat(starts, np.diff(np.r_[starts, len(key)]))
+    return np.sort(order[rank < limit])
+
+
+def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.ndarray,
+          max_len: float, step: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Walk from ``start`` (n×2 (x, y)) along ``direction`` while inside ``region`` (n,).
+
+    Returns (length px, censored bool, region reached). Length is to the midpoint of the
+    last step; censored when the walk met unused pixels, the image edge or ``max_len``.
+    """
+    n = len(start)
+    length = np.full(n, np.nan, np.float32)
+    reached = np.zeros(n, np.int32)
+    alive = np.arange(n)
+    h, w = ids.shape
+    t = step
+    while alive.size and t <= max_len:
+        pos = start[alive] + t * direction[alive]
+        xi = np.rint(pos[:, 0]).astype(np.int64)
+        yi = np.rint(pos[:, 1]).astype(np.int64)
+        inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+        value = np.zeros(alive.size, np.int32)
+        value[inside] = ids[yi[inside], xi[inside]]
+        done = value != region[alive]
+        length[alive[done]] = t - step / 2
+        reached[alive[done]] = value[done]
+        alive = alive[~done]
+        t += step
+    censored = (reached == 0)
+    length[np.isnan(length)] = max_len
+    return length, censored, reached
+
+
+def thickness_samples(ids: np.ndarray, labels: np.ndarray, sigma: float, max_len: float,
+                      per_edge: int = 48, seed: int = 0) -> Samples:
+    """Boundary points between adjacent regions with the thickness of both regions there.
+
+    ``sigma`` (px) smooths the normal field; ``max_len`` (px) caps the marches; at most
+    ``per_edge`` points are kept per region pair.
+    """
+    p, q = boundary_pairs(ids)
+    ia, ib = ids[p[:, 0], p[:, 1]], ids[q[:, 0], q[:, 1]]
+    swap = ia > ib
+    p[swap], q[swap] = q[swap].copy(), p[swap].copy()
+    ia, ib = np.minimum(ia, ib), np.maximum(ia, ib)
+    keep = pick_per_edge(ia, ib, per_edge, seed)
+    p, q, ia, ib = p[keep], q[keep], ia[keep], ib[keep]
+    nx, ny = normal_field(labels, sigma)
+    g = np.stack([nx[p[:, 0], p[:, 1]] + nx[q[:, 0], q[:, 1]], ny[p[:, 0], p[:, 1]] + ny[q[:, 0], q[:, 1]]], 1)
+    g /= np.linalg.norm(g, axis=1, keepdims=True) + 1e-12
+    # g points towards black; the normal from a into b points towards b's colour.
+    b_black = labels[q[:, 0], q[:, 1]] == BLACK
+    normal = np.where(b_black[:, None], g, -g).astype(np.float32)
+    point = ((p + q)[:, ::-1] / 2.0).astype(np.float32)
+    h_b, cens_b, next_b = march(ids, point, normal, ib, max_len)
+    h_a, cens_a, next_a = march(ids, point, -normal, ia, max_len)
+    return Samples(ia, ib, point, normal, h_a, h_b, cens_a, cens_b, next_a, next_b)

@@ -1,0 +1,48 @@
+"""The outcome of decoding one photo."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass
+class DecodeResult:
+    """What the decoder read, or why it abstained.
+
+    ``bits``: the framed payload bits (ID, then check/parity bits) in printed order, or "";
+    ``id``: the ID (most significant bit first) or None; ``check``: "ok", "failed" or "none";
+    ``confidence`` in [0, 1]; ``paths``: decoding paths that voted for the answer;
+    ``seconds``: decode time (file reading excluded); ``reason``: why nothing was found.
+    ``stages`` holds diagnostics (estimated M, layer width, working scale, counts);
+    ``detail`` holds arrays for the overlay and is not serialised.
+    """
+
+    found: bool
+    bits: str = ""
+    id: int | None = None
+    check: str = "none"
+    confidence: float = 0.0
+    paths: int = 0
+    seconds: float = 0.0
+    reason: str = ""
+    file: str | None = None
+    format: dict | None = None
+    stages: dict = field(default_factory=dict)
+    detail: Any = field(default=None, repr=False, compare=False)
+
+    def to_dict(self) -> dict:
+        """A JSON-ready dict (the ``--json`` output)."""
+        return {
+            "file": self.file,
+            "found": self.found,
+            "bits": self.bits,
+            "id": self.id,
+            "check": self.check,
+            "confidence": round(float(self.confidence), 4),
+            "paths": int(self.paths),
+            "seconds": round(float(self.seconds), 4),
+            "reason": self.reason or None,
+            "format": self.format,
+            "stages": self.stages,
+        }

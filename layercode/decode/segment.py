@@ -1,0 +1,168 @@
+"""Image stages before the graph: object mask, highlight/shadow rejection, black/white labels.
+
+Labels are ``uint8``: 0 = not used (background, highlight, shadow), 1 = "black" (the darker
+material), 2 = "white". Colours are clustered per image by a two-component Gaussian mixture
+on shading-invariant chromaticities fitted on a pixel sample, so no fixed thresholds are needed.
+Grey images (no chroma) are clustered on lightness after removing the slow shading.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+UNUSED, BLACK, WHITE = 0, 1, 2
+
+
+def to_lab(rgb: np.ndarray) -> np.ndarray:
+    """RGB uint8 → Lab float32 (L in 0–100, a*, b* roughly −128…127)."""
+    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
+    lab[..., 0] *= 100.0 / 255.0
+    lab[..., 1:] -= 128.0
+    return lab
+
+
+def foreground_mask(rgb: np.ndarray, alpha: np.ndarray | None = None, erode_px: int = 1) -> np.ndarray:
+    """Pixels of the object (bool H×W).
+
+    With ``alpha``: alpha > 0.5. Without: pixels that differ from the background colour (the
+    median of the image border) by more than an Otsu threshold (at least 12 grey levels).
+    ``erode_px`` trims the silhouette, where colours mix with the background.
+    """
+    if alpha is not None:
+        mask = alpha > 0.5
+    else:
+        border = np.concatenate([rgb[0], rgb[-1], rgb[:, 0], rgb[:, -1]]).astype(np.int16)
+        background = np.median(border, axis=0)
+        dist = np.abs(rgb.astype(np.int16) - background.astype(np.int16)).max(axis=2).astype(np.uint8)
+        otsu, _ = cv2.threshold(dist, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+        mask = dist > max(12.0, 0.5 * otsu)
+        mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0
+    if erode_px > 0 and mask.any():
+        kernel = np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8)
+        mask = cv2.erode(mask.astype(np.uint8), kernel) > 0
+    return mask
+
+
+def reject_highlights_shadows(lightness: np.ndarray, mask: np.ndarray,
+                              shadow: float = 0.4, highlight: float = 1.6) -> np.ndarray:
+    """``mask`` without shadows and highlights (bool H×W).
+
+    ``lightness`` is Lab L (0–100). Shadows are darker than ``shadow`` × the median lightness
+    of the object, highlights brighter than ``highlight`` × the median (or L > 97).
+    """
+    if not mask.any():
+        return mask
+    median = float(np.median(lightness[mask][:: max(1, int(mask.sum()) // 50000)]))
+    keep = (lightness >= shadow * median) & (lightness <= min(97.0, highlight * median))
+    return mask & keep
+
+
+@dataclass
+class ColourModel:
+    """Two colour clusters found in one photo: a linear discriminant ``w·x + c`` (> 0 means
+    "white", the lighter cluster) over the feature channels, and the clusters' separation
+    ``d`` (distance of the means in pooled standard deviations)."""
+
+    w: np.ndarray
+    c: float
+    d: float
+    means: np.ndarray
+
+
+def fit_two_gaussians(x: np.ndarray, iterations: int = 40, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """EM for a 2-component full-covariance Gaussian mixture on samples ``x`` (n×k).
+
+    Returns (weights (2,), means (2×k), covariances (2×k×k)).
+    """
+    x = np.asarray(x, np.float64)
+    n, k = x.shape
+    # Initialise by splitting along the first principal axis.
+    centred = x - x.mean(0)
+    _, _, vt = np.linalg.svd(centred[:: max(1, n // 5000)], full_matrices=False)
+    proj = centred @ vt[0]
+    resp = np.stack([proj <= np.median(proj), proj > np.median(proj)], 1).astype(np.float64)
+    eye = np.eye(k) * 1e-3
+    for _ in range(iterations):
+        nk = resp.sum(0) + 1e-9
+        weights = nk / n
+        means = (resp.T @ x) / nk[:, None]
+        covs = np.empty((2, k, k))
+        for j in range(2):
+            d = x - means[j]
+            covs[j] = (resp[:, j, None] * d).T @ d / nk[j] + eye
+        logp = np.empty((n, 2))
+        for j in range(2):
+            d = x - means[j]
+            inv = np.linalg.inv(covs[j])
+            maha = np.einsum("ni,ij,nj->n", d, inv, d)
+            logp[:, j] = np.log(weights[j]) - 0.5 * (maha + np.log(np.linalg.det(covs[j])))
+        logp -= logp.max(1, keepdims=True)
+        new = np.exp(logp)
+        new /= new.sum(1, keepdims=True)
+        if np.abs(new - resp).max() < 1e-4:
+            resp = new
+            break
+        resp = new
+    return weights, means, covs
+
+
+def fit_colour_model(features: np.ndarray, lightness: np.ndarray, max_samples: int = 20000,
+                     seed: int = 0) -> ColourModel | None:
+    """Fit the two colour clusters on a sample of object pixels.
+
+    ``features`` is n×k (chroma, or shading-free lightness for grey photos), ``lightness``
+    the n lightness values (to name the darker cluster "black"). None with too few pixels.
+    """
+    n = len(features)
+    if n < 50:
+        return None
+    rng = np.random.default_rng(seed)
+    pick = rng.choice(n, size=min(n, max_samples), replace=False)
+    x = features[pick].astype(np.float64)
+    weights, means, covs = fit_two_gaussians(x)
+    if min(weights) < 0.03:
+        return None
+    pooled = weights[0] * covs[0] + weights[1] * covs[1]
+    w = np.linalg.solve(pooled, means[1] - means[0])
+    c = -float(w @ (means[0] + means[1]) / 2) + float(np.log(weights[1] / weights[0]))
+    d = float(np.sqrt(max((means[1] - means[0]) @ w, 0.0)))
+    side = (x @ w + c) > 0
+    light = lightness[pick]
+    if side.any() and (~side).any() and light[side].mean() < light[~side].mean():
+        w, c = -w, -c
+    return ColourModel(w=w, c=c, d=d, means=means)
+
+
+def colour_features(rgb: np.ndarray, lab: np.ndarray, grey: bool, shading_px: float) -> np.ndarray:
+    """Per-pixel features for clustering (H×W×k float32).
+
+    Colour photos: the chromaticities r = R/(R+G+B) and b = B/(R+G+B), which shading (a
+    common factor on R, G, B) leaves unchanged. Grey photos: lightness minus its local mean
+    over ``shading_px`` (slow shading removed).
+    """
+    if not grey:
+        f = rgb.astype(np.float32)
+        total = f.sum(axis=2) + 3.0
+        return np.stack([f[..., 0] / total, f[..., 2] / total], axis=2) * 100.0
+    size = int(max(3, round(shading_px)) | 1)
+    local = cv2.blur(lab[..., 0], (size, size))
+    return (lab[..., 0] - local)[..., None]
+
+
+def label_colours(features: np.ndarray, model: ColourModel, mask: np.ndarray, smooth: int = 3) -> np.ndarray:
+    """Black/white labels (uint8 H×W: 0 unused, 1 black, 2 white) from the colour model.
+
+    A ``smooth``×``smooth`` median filter on the binary decision removes speckle.
+    """
+    h, w = mask.shape
+    flat = features.reshape(-1, features.shape[-1]).astype(np.float32)
+    score = (flat @ model.w.astype(np.float32) + np.float32(model.c)).reshape(h, w)
+    white = (score > 0).astype(np.uint8)
+    if smooth >= 3:
+        white = cv2.medianBlur(white * 255, smooth) > 127
+    labels = np.where(white, WHITE, BLACK).astype(np.uint8)
+    labels[~mask] = UNUSED
+    return labels
