@@ -155,9 +155,7 @@ def torus_knot(p: int = 2, q: int = 3, size: float = 50.0, tube_diameter: float 
     phi = np.linspace(0, 2 * math.pi, segments, endpoint=False)
     offsets = np.cos(phi)[None, :, None] * normal[:, None, :] + np.sin(phi)[None, :, None] * binormal[:, None, :]
     vertices = (centre[:, None, :] + tube_diameter / 2 * offsets).reshape(-1, 3)
-    mesh = _to_trimesh(vertices, _grid_faces(samples, segments, wrap_rows=True))
-    mesh.apply_translation([0, 0, -mesh.bounds[0, 2]])
-    return mesh
+    return _centre_xy(_to_trimesh(vertices, _grid_faces(samples, segments, wrap_rows=True)))
 
 
 def _centre_xy(mesh, bounds_xy=None):

@@ -1,0 +1,92 @@
+"""Benchmark: render real meshes from ../shared/data/meshes tagged with their index, decode them.
+
+Each mesh is printed along its longest axis with 3 copies of a 24-bit ID + CRC-8 (as the
+paper's virtual evaluation does), rendered from views sampled on the sphere without the poles,
+and decoded. Prints images read, misread (a confident wrong answer), refused, and times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import gzip
+import math
+import random
+import sys
+from pathlib import Path
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
+
+
+def sample_meshes(limit: int, seed: int) -> list[Path]:
+    manifest = DATA / "MANIFEST.csv"
+    with open(manifest, newline="") as handle:
+        names = [row["file"] for row in csv.DictReader(handle)]
+    names = sorted(n for n in names if (DATA / n).exists())
+    random.Random(seed).shuffle(names)
+    return [DATA / n for n in names[:limit]]
+
+
+def views(count: int, rng: random.Random) -> list[tuple[float, float]]:
+    """View directions uniform on the sphere, dropping those within 30° of the print axis."""
+    out = []
+    while len(out) < count:
+        z = rng.uniform(-1, 1)
+        elevation = math.degrees(math.asin(z))
+        if abs(elevation) <= 60:
+            out.append((rng.uniform(0, 360), elevation))
+    return out
+
+
+def run(limit: int = 40, per_mesh: int = 2, size: int = 1024, seed: int = 7, verbose: bool = False):
+    import trimesh
+
+    from layercode.benchstats import Tally
+    from layercode.decode import decode_image
+    from layercode.errors import LayerCodeError
+    from layercode.mesh import extent_along, longest_axis
+    from layercode.payload import PayloadFormat
+    from layercode.plan import make_plan
+    from layercode.render import render_plan
+
+    tally = Tally(f"meshes rendered {size}²")
+    skipped = 0
+    rng = random.Random(seed)
+    fmt = PayloadFormat(bits=24, check="crc8")
+    for index, path in enumerate(sample_meshes(limit, seed)):
+        mesh = trimesh.load(gzip.open(path), file_type="ply")
+        axis = longest_axis(mesh)
+        low, high = extent_along(mesh, axis)
+        code = 10_000_000 + index
+        try:
+            plan = make_plan(high - low, code, fmt, copies=3, axis=axis)
+        except LayerCodeError:
+            skipped += 1
+            continue
+        for view in views(per_mesh, rng):
+            rgba = render_plan(mesh, plan, view=view, size=size)
+            result = decode_image(rgba[..., :3], rgba[..., 3])
+            tally.add(result.found, result.id == code, result.seconds)
+            if verbose:
+                print(f"  {path.name} view {view[0]:.0f},{view[1]:.0f}: "
+                      f"{'refused: ' + result.reason if not result.found else result.id}", file=sys.stderr)
+    return tally, skipped
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--limit", type=int, default=40, help="meshes (default 40)")
+    parser.add_argument("--views", type=int, default=2, help="views per mesh (default 2)")
+    parser.add_argument("--size", type=int, default=1024, help="photo size (default 1024)")
+    parser.add_argument("--verbose", action="store_true")
+    args = parser.parse_args(argv)
+    if not DATA.is_dir():
+        print(f"meshes: skipped, shared data absent ({DATA})")
+        return 0
+    tally, skipped = run(args.limit, args.views, args.size, verbose=args.verbose)
+    print(tally.line() + (f" ({skipped} meshes too small for the tag)" if skipped else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,279 @@
+"""Streaming G-code reader: preamble, one ``Layer`` per layer marker, epilogue (standard library only).
+
+Cura marks layers with ``;LAYER:n`` (the Z move to layer n is the last travel of layer n−1's
+chunk); PrusaSlicer and its descendants with ``;LAYER_CHANGE`` (the Z move opens the layer).
+A layer's ``z`` is the height of its first extrusion, so both conventions give the print height.
+Only one layer's lines are held at a time.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Iterable, Iterator
+
+from layercode.errors import LayerCodeError
+from layercode.gcode.state import Learned, State, advance
+
+CURA_FLAVORS = {
+    "Marlin": False, "Marlin(Volumetric)": True, "UltiGCode": True, "Griffin": False,
+    "RepRap": False, "Repetier": False,
+}
+PRUSA_FLAVORS = ("marlin", "marlin2", "marlinlegacy", "reprap", "reprapfirmware", "repetier", "klipper",
+                 "smoothie", "teacup", "sprinter")
+PRUSA_KEYS = ("gcode_flavor", "filament_diameter", "use_relative_e_distances", "use_volumetric_e",
+              "use_firmware_retraction", "layer_height", "first_layer_height")
+MAX_PREAMBLE_LINES = 200_000
+
+
+@dataclass
+class SliceInfo:
+    """What a file's comments say about it."""
+
+    slicer: str = "unknown"          # "cura", "prusaslicer" or "unknown"
+    style: str = ""                  # "cura" (;LAYER:n) or "prusa" (;LAYER_CHANGE)
+    flavor: str | None = None
+    volumetric: bool = False
+    layer_height: float | None = None
+    layer_count: int | None = None   # ;LAYER_COUNT: as written
+    filament_diameter: float | None = None
+    version: str | None = None
+    config: dict = field(default_factory=dict)
+
+
+@dataclass
+class Layer:
+    """One layer chunk: ``lines`` start with its marker; ``z`` mm is where it prints."""
+
+    number: int
+    index: int                      # 0-based position in the file
+    z: float
+    lines: list
+    start: State
+    end: State
+    body_end: int                   # lines[:body_end] ends with the layer's last extrusion
+    extruded: float
+    time_elapsed: float | None
+    move_time: float
+    first_z_set: int
+    first_extrusion: int
+
+    @property
+    def has_extrusion(self) -> bool:
+        return self.body_end > 0
+
+    def body_state(self) -> State:
+        """State right after the layer's last extrusion."""
+        st = self.start.copy()
+        advance(self.lines[: self.body_end], st)
+        return st
+
+
+def _ensure_newline(lines: Iterable[str]) -> Iterator[str]:
+    for line in lines:
+        yield line if line.endswith("\n") else line + "\n"
+
+
+class GcodeStream:
+    """Reads a G-code line stream lazily. ``preamble`` and ``info`` are ready on construction;
+    ``layers()`` yields each ``Layer``; ``epilogue`` is filled when the layers are exhausted."""
+
+    def __init__(self, lines: Iterable[str], name: str = "G-code", timing: bool = False):
+        self.name = name
+        self.timing = timing
+        self._it = iter(lines)
+        self.state = State()
+        self.learned = Learned()
+        self.info = SliceInfo()
+        self.preamble: list = []
+        self.epilogue: list = []
+        self.layer_total = 0
+        self._pending = None
+        self._started = False
+        self._read_preamble()
+
+    # --- preamble -----------------------------------------------------------------------------
+    def _read_preamble(self) -> None:
+        for n, line in enumerate(self._it):
+            if line.startswith(";LAYER:"):
+                self.info.style = "cura"
+                self._pending = line
+                break
+            if line.startswith(";LAYER_CHANGE"):
+                self.info.style = "prusa"
+                self._pending = line
+                break
+            self.preamble.append(line)
+            if n > MAX_PREAMBLE_LINES:
+                break
+        if self._pending is None:
+            raise LayerCodeError(
+                f"{self.name} has no layer markers (;LAYER:n or ;LAYER_CHANGE)",
+                "give G-code written by Cura/CuraEngine or PrusaSlicer (layer comments on)",
+            )
+        advance(self.preamble, self.state, self.learned)
+        self._parse_header()
+
+    def _parse_header(self) -> None:
+        info = self.info
+        for line in self.preamble[:400]:
+            if line.startswith(";FLAVOR:"):
+                info.flavor = line[8:].strip()
+            elif line.startswith(";Layer height:"):
+                info.layer_height = _float(line[14:])
+            elif line.startswith(";LAYER_COUNT:"):
+                info.layer_count = int(_float(line[13:]) or 0)
+            elif line.startswith(";Generated with Cura_SteamEngine"):
+                info.slicer = "cura"
+                info.version = line.split()[-1].strip()
+            elif line.startswith(";EXTRUDER_TRAIN.0.MATERIAL.DIAMETER:"):
+                info.filament_diameter = _float(line.split(":", 1)[1])
+            elif line.lower().startswith("; generated by prusaslicer") or line.startswith("; generated by "):
+                info.slicer = "prusaslicer" if "prusaslicer" in line.lower() else line[15:].split()[0].lower()
+                info.version = line.split()[3] if len(line.split()) > 3 else None
+        if info.flavor is not None:
+            info.slicer = "cura" if info.slicer == "unknown" else info.slicer
+            if info.flavor not in CURA_FLAVORS:
+                raise LayerCodeError(
+                    f"{self.name}: unknown G-code flavour {info.flavor!r}",
+                    f"slice with one of {', '.join(CURA_FLAVORS)}",
+                )
+            info.volumetric = CURA_FLAVORS[info.flavor]
+
+    def _parse_footer(self) -> None:
+        info = self.info
+        for line in self.epilogue:
+            if line.startswith("; ") and " = " in line:
+                key, _, value = line[2:].partition(" = ")
+                if key in PRUSA_KEYS:
+                    info.config[key] = value.strip()
+        cfg = info.config
+        if "gcode_flavor" in cfg:
+            info.flavor = cfg["gcode_flavor"]
+            if info.flavor not in PRUSA_FLAVORS:
+                raise LayerCodeError(f"{self.name}: unsupported G-code flavour {info.flavor!r}",
+                                     f"use one of {', '.join(PRUSA_FLAVORS)}")
+        if cfg.get("use_volumetric_e") == "1":
+            info.volumetric = True
+        if "filament_diameter" in cfg:
+            info.filament_diameter = _float(cfg["filament_diameter"].split(",")[0])
+        if "layer_height" in cfg and info.layer_height is None:
+            info.layer_height = _float(cfg["layer_height"])
+
+    # --- layers ------------------------------------------------------------------------------
+    def _make_layer(self, chunk: list, index: int) -> Layer:
+        start = self.state.copy()
+        stats = advance(chunk, self.state, self.learned, self.timing)
+        marker = chunk[0]
+        number = index
+        if marker.startswith(";LAYER:"):
+            try:
+                number = int(marker[7:])
+            except ValueError:
+                raise LayerCodeError(f"{self.name}: malformed layer marker {marker.strip()!r}") from None
+        z = stats.first_z
+        if z is None:
+            z = stats.z_comment if stats.z_comment is not None else self.state.z
+        return Layer(number, index, z, chunk, start, self.state.copy(), stats.last_extrusion + 1, stats.extruded,
+                     stats.time_elapsed, stats.move_time, stats.first_z_set, stats.first_extrusion)
+
+    def layers(self) -> Iterator[Layer]:
+        if self._started:
+            raise RuntimeError("a GcodeStream's layers can be read once")
+        self._started = True
+        marker = ";LAYER:" if self.info.style == "cura" else ";LAYER_CHANGE"
+        chunk = [self._pending]
+        index = 0
+        for line in self._it:
+            if line.startswith(marker):
+                yield self._make_layer(chunk, index)
+                index += 1
+                chunk = [line]
+            else:
+                chunk.append(line)
+        last, self.epilogue = self._split_last(chunk)
+        layer = self._make_layer(last, index)
+        advance(self.epilogue, self.state, self.learned)
+        self._parse_footer()
+        self.layer_total = index + 1
+        self._check_complete(layer)
+        yield layer
+
+    def _split_last(self, chunk: list):
+        if self.info.style == "cura":
+            for i in range(len(chunk) - 1, 0, -1):
+                if chunk[i].startswith(";TIME_ELAPSED:"):
+                    return chunk[: i + 1], chunk[i + 1:]
+        st = self.state.copy()
+        stats = advance(chunk, st)
+        cut = stats.last_extrusion + 1 if stats.last_extrusion >= 0 else len(chunk)
+        return chunk[:cut], chunk[cut:]
+
+    def _check_complete(self, last: Layer) -> None:
+        count = self.info.layer_count
+        if count is not None and self.layer_total < count:
+            raise LayerCodeError(
+                f"{self.name} is truncated: ;LAYER_COUNT:{count} but only {self.layer_total} layers",
+                "slice again or copy the whole file",
+            )
+        if self.info.slicer == "cura" and count is not None and last.time_elapsed is None:
+            raise LayerCodeError(f"{self.name} is truncated: its last layer ends without ;TIME_ELAPSED",
+                                 "slice again or copy the whole file")
+        if self.info.slicer == "prusaslicer" and not any(l.startswith("; filament used") for l in self.epilogue):
+            raise LayerCodeError(f"{self.name} is truncated: no '; filament used' footer after the last layer",
+                                 "slice again or copy the whole file")
+
+
+def _float(text: str):
+    try:
+        return float(text.strip().rstrip("m"))
+    except ValueError:
+        return None
+
+
+def read_layers(lines: Iterable[str], name: str = "G-code", timing: bool = False) -> GcodeStream:
+    """A ``GcodeStream`` over any iterable of lines (newlines added where missing)."""
+    return GcodeStream(_ensure_newline(lines), name=name, timing=timing)
+
+
+def lines_of_chunks(chunks: Iterable[str]) -> Iterator[str]:
+    """Lines of Cura-style G-code chunks (each chunk a string of several lines)."""
+    for chunk in chunks:
+        for line in chunk.splitlines(True):
+            yield line if line.endswith("\n") else line + "\n"
+
+
+def check_gcode_file(path) -> None:
+    """Refuse missing, empty or binary files before reading them as text."""
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(65536)
+    except FileNotFoundError:
+        raise LayerCodeError(f"G-code file {path} does not exist", "check the path") from None
+    except OSError as exc:
+        raise LayerCodeError(f"cannot read {path}: {exc.strerror}") from None
+    if not head.strip():
+        raise LayerCodeError(f"{path} is empty", "slice the part again")
+    if head.startswith(b"PK") or head.startswith(b"\x1f\x8b") or head.startswith(b"GCDE") or b"\0" in head:
+        raise LayerCodeError(
+            f"{path} is not a text G-code file (binary data: compressed, UFP or binary G-code?)",
+            "export plain-text .gcode",
+        )
+
+
+class _FileLines:
+    def __init__(self, path):
+        self.path = path
+        self.handle = open(path, encoding="utf-8", errors="replace", newline=None, buffering=1 << 20)
+
+    def __iter__(self):
+        try:
+            yield from self.handle
+        finally:
+            self.handle.close()
+
+
+def open_gcode(path, timing: bool = False) -> GcodeStream:
+    """A ``GcodeStream`` reading the file at ``path`` (closed when the layers are exhausted)."""
+    check_gcode_file(path)
+    return GcodeStream(_FileLines(path), name=os.fspath(path), timing=timing)
