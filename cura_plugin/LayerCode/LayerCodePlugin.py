@@ -12,6 +12,7 @@ import contextlib
 import importlib
 import json
 import os
+import struct
 import time
 from typing import Any, Dict, List, Optional, Tuple
 
@@ -298,4 +299,4 @@ def _stl(vertices) -> bytes:
     triangles = numpy.asarray(vertices, dtype="<f4").reshape(-1, 3, 3)
     rows = numpy.zeros(len(triangles), dtype=[("normal", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")])
     rows["v"] = triangles
-    return b"LayerCode coarse slice".ljust(80, b"\0") + numpy.uint32(len(rows)).tobytes() + rows.tobytes()
+    return b"LayerCode coarse slice".ljust(80, b"\0") + struct.pack("<I", len(rows)) + rows.tobytes()

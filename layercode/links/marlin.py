@@ -296,7 +296,7 @@ class MarlinStreamer:
             deadline = self.clock() + self.timeout
             response = parse_response(line)
             if response.kind == "ok":
-                if False:
+                if foreign:
                     foreign = False
                     continue
                 if resend_wanted is None:
