@@ -22,8 +22,12 @@ GRAVITY = 9.81  # m/s², newtons per kilogram
 
 
 def strip_width(p: PlateParams, r: np.ndarray) -> np.ndarray:
-    """Width (mm) of the load-carrying strip at radius ``r`` along a tray's axis."""
-    b = np.full_like(r, 2 * p.notch_half_width, dtype=float)
+    """Width (mm) of the load-carrying strip at radius ``r`` along a tray's axis.
+
+    Slots count over their whole length (their round ends as if square); the shallow
+    flag pockets beyond the window are ignored.
+    """
+    b = np.minimum(2 * p.notch_half_width, 2 * np.sqrt(np.clip(p.radius ** 2 - r ** 2, 0.0, None)))
     in_window = (r > p.window_inner) & (r < p.window_outer)
     b[in_window] -= p.window_width
     in_slots = np.abs(r - p.window_radius) < p.slot_length / 2
@@ -47,7 +51,7 @@ def strip_deflection(r: np.ndarray, width: np.ndarray, thickness: float, e_mod: 
     tail_moment = np.concatenate([np.cumsum((seg_w * seg_x)[::-1])[::-1], [0.0]])
     lever = np.clip(load_at - r, 0.0, None)
     moment = tail_moment - r * tail_force + point_load * lever
-    integrand = moment * lever / (e_mod * inertia)
+    integrand = np.divide(moment * lever, e_mod * inertia, out=np.zeros_like(r), where=inertia > 0)
     return float(np.sum(0.5 * (integrand[1:] + integrand[:-1]) * dr))
 
 

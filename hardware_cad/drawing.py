@@ -11,7 +11,7 @@ from hardware_cad.plate import local_to_xy
 
 SHEET = (420.0, 297.0)
 SCALE = 0.85
-CENTRE = (140.0, 150.0)
+CENTRE = (128.0, 150.0)
 STYLE = {
     "drill": "stroke:#c00000", "through": "stroke:#0040c0", "outline": "stroke:#000000",
     "pocket": "stroke:#a000a0;stroke-dasharray:2,1",
@@ -36,15 +36,18 @@ def _text(x: float, y: float, text: str, size: float = 2.8, anchor: str = "start
           weight: str = "normal") -> str:
     transform = f' transform="rotate({rotate:.2f} {x:.3f} {y:.3f})"' if rotate else ""
     return (f'<text x="{x:.3f}" y="{y:.3f}" font-family="sans-serif" font-size="{size}" font-weight="{weight}" '
-            f'text-anchor="{anchor}"{transform}>{escape(text)}</text>')
+            f'text-anchor="{anchor}" xml:space="preserve"{transform}>{escape(text)}</text>')
 
 
 def _leader(target, label_xy, text: str) -> str:
+    """Arrow from a label (sheet mm, text to its right; ``|`` splits lines) to a model point."""
     tx, ty = _xy(*target)
     lx, ly = label_xy
-    return (f'<path d="M{lx:.3f},{ly:.3f} L{tx:.3f},{ty:.3f}" style="fill:none;stroke:#444;stroke-width:0.18" '
-            f'marker-end="url(#arrow)"/>' + _text(lx + (1 if lx >= tx else -1), ly - 0.8, text,
-                                                   anchor="start" if lx >= tx else "end"))
+    out = [f'<path d="M{lx:.3f},{ly:.3f} L{tx:.3f},{ty:.3f}" style="fill:none;stroke:#444;stroke-width:0.18" '
+           f'marker-end="url(#arrow)"/>']
+    for i, line in enumerate(text.split("|")):
+        out.append(_text(lx + 1, ly - 0.8 + 3.4 * i, line))
+    return "".join(out)
 
 
 def _linear(a, b, offset: float, text: str) -> str:
@@ -86,10 +89,10 @@ def _view(p, ops) -> list[str]:
 def _dimensions(p) -> list[str]:
     w2, u_in, u_out = p.window_width / 2, p.window_inner, p.window_outer
     out = [
-        _leader((p.radius * math.cos(math.radians(40)), p.radius * math.sin(math.radians(40))), (250, 35),
+        _leader((p.radius * math.cos(math.radians(40)), p.radius * math.sin(math.radians(40))), (222, 45),
                 f"Ø{p.diameter:.1f} outside"),
         _leader((p.bore_diameter / 2 * math.cos(math.radians(200)), p.bore_diameter / 2 * math.sin(math.radians(200))),
-                (40, 160), f"Ø{p.bore_diameter:.2f} centre bore THRU"),
+                (CENTRE[0] - 18, CENTRE[1] + 14), f"Ø{p.bore_diameter:.2f} bore THRU"),
     ]
     a = math.radians(p.bolt_angle_deg + 360.0 / p.bolt_count)
     rb = p.bolt_circle_diameter / 2
@@ -103,15 +106,15 @@ def _dimensions(p) -> list[str]:
                        f"{p.window_radius:.2f} to window centre (both)"))
     out.append(_leader(local_to_xy(p, 0, u_out - p.window_corner_radius * 0.3, w2 - p.window_corner_radius * 0.3),
                        (205, 20), f"R{p.window_corner_radius:.1f} window corners, 4× each"))
-    out.append(_leader(local_to_xy(p, 0, p.window_radius + p.slot_length / 2, -p.slot_offset), (250, 60),
+    out.append(_leader(local_to_xy(p, 0, p.window_radius + p.slot_length / 2, -p.slot_offset), (222, 62),
                        f"4× slot {p.slot_width:.1f} × {p.slot_length:.1f} THRU (tray tabs)"))
     if p.notches:
         corner = local_to_xy(p, 0, p.notch_offset, p.notch_half_width)
-        out.append(_leader(corner, (25, 95), f"keep-out notch, edges {p.notch_half_width:.1f} / {p.notch_offset:.1f}"
-                                             f" from axes, R{p.notch_corner_radius:.1f}"))
-    out.append(_leader(local_to_xy(p, 1, p.flag_radius, 0), (45, 282),
-                       f"flag pockets {p.flag_length:.1f} × {p.flag_width:.1f}, {p.flag_depth:.1f} deep, UNDERSIDE "
-                       f"(tray 0: {p.flag_counts[0]}, tray 1: {p.flag_counts[1]})"))
+        out.append(_leader(corner, (12, 110), f"keep-out notch, R{p.notch_corner_radius:.1f}|edges {p.notch_half_width:.1f} and"
+                                              f" {p.notch_offset:.1f} from the axes"))
+    out.append(_leader(local_to_xy(p, 1, p.flag_radius, 0), (150, 280),
+                       f"home flag pockets {p.flag_length:.1f} × {p.flag_width:.1f}, {p.flag_depth:.1f} deep, UNDERSIDE|"
+                       f"tray 0: {p.flag_counts[0]}, tray 1: {p.flag_counts[1]}"))
     out.append(_text(*_xy(*local_to_xy(p, 0, p.window_radius, 0)), "TRAY 0", size=4, anchor="middle", weight="bold"))
     out.append(_text(*_xy(*local_to_xy(p, 1, p.window_radius, 0)), "TRAY 1", size=4, anchor="middle", weight="bold"))
     return out
@@ -148,6 +151,12 @@ def setup_sheet_lines(p, ops, facts: dict) -> list[str]:
         lines.append(f"    B{step} {op.description} ({tool}) [{op.layer}]")
         step += 1
     lines.append(f"    B{step} remove tabs, deburr, break edges 0.3; do not touch the top face")
+    lines.append("Feature centres X, Y (top view):")
+    for op in ops:
+        centres = "; ".join(f"{round(f.Center().x, 2) + 0.0:.2f}, {round(f.Center().y, 2) + 0.0:.2f}"
+                            for f in op.faces if op.kind != "outline")
+        if centres:
+            lines.append(f"  [{op.layer}] {centres}")
     radii = facts.get("inside_radii", [])
     lines += [
         "Inside corner radii (measured on the solid):",
@@ -173,7 +182,7 @@ def drawing_svg(p, ops, facts: dict) -> str:
     ]
     parts += _view(p, ops)
     parts += _dimensions(p)
-    x0 = 278.0
+    x0 = 282.0
     parts.append(_text(x0, 16, "Ember two-tray build plate (LayerCode)", size=4.5, weight="bold"))
     parts.append(_text(x0, 22, f"Top view, scale 1:{1 / SCALE:.3f}; thickness {p.thickness:.1f}; units mm", size=2.8))
     y = 30.0

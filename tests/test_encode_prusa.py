@@ -1,6 +1,7 @@
 """`layercode encode --method layer-height --slicer prusa`: the 3MF and what the real PrusaSlicer makes of it."""
 
 import gzip
+import json
 import shutil
 import subprocess
 import sys
@@ -77,21 +78,24 @@ def check_layers_follow_plan(layers, plan):
 
 
 def check_verify(gcode, plan):
-    """The G-code engine's reader, once it exists, decodes the same ID from the printed heights."""
-    try:
-        from layercode.gcode.verify import verify_file  # noqa: F401
-    except ImportError:
-        return
+    """The G-code engine's verify (its CLI once registered, else its API) reads the same ID back."""
     fmt = plan.payload_format()
-    result = subprocess.run(
-        [sys.executable, "-m", "layercode", "gcode", "verify", str(gcode), "--json", "--bits", str(fmt.bits),
-         "--check", fmt.check, "--ecc", str(fmt.ecc_symbols)],
-        cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stdout + result.stderr
-    import json
-
-    report = json.loads(result.stdout)
-    assert report["found"] and report["id"] == plan.payload["id"]
+    if (ROOT / "layercode" / "commands" / "gcode.py").exists():
+        result = subprocess.run(
+            [sys.executable, "-m", "layercode", "gcode", "verify", str(gcode), "--json", "--bits", str(fmt.bits),
+             "--check", fmt.check, "--ecc", str(fmt.ecc_symbols)],
+            cwd=ROOT, capture_output=True, text=True, timeout=120)
+        assert result.returncode == 0, result.stdout + result.stderr
+        report = json.loads(result.stdout)
+    else:
+        try:
+            from layercode.gcode.verify import verify_file
+        except ImportError:  # the G-code engine is not there yet; check_layers_follow_plan still ran
+            return
+        report = verify_file(gcode, fmt).to_dict()
+    assert report["found"] and report["id"] == plan.payload["id"] and report["check"] in ("ok", "none")
+    assert report["bits"] == plan.code_bits
+    assert len(report["copies"]) == plan.copies
 
 
 def read_3mf(path):

@@ -57,7 +57,8 @@ def test_clean_line_strips_comments_numbers_and_blank_lines():
     ("Resend:7", "resend", 7), ("rs N13", "resend", 13), ("rs 9", "resend", 9),
     ("echo:busy: processing", "busy", None), ("Error:checksum mismatch, Last Line: 41", "error", None),
     ("Error:Printer halted. kill() called!", "fatal", None), ("!! emergency", "fatal", None),
-    ("start", "start", None), ('echo:Unknown command: "90"', "unknown", None), ("//action:pause", "action", None), ("echo:SD card ok", "other", None),
+    ("start", "start", None), ('echo:Unknown command: "90"', "unknown", None),
+    ("//action:pause", "action", None), ("echo:SD card ok", "other", None),
 ])
 def test_parse_response(line, kind, number):
     response = parse_response(line)
@@ -257,3 +258,89 @@ def test_cli_print_bad_input(tmp_path):
     gcode.write_text("G28\n")
     done = run_cli("print", str(gcode), "--port", str(tmp_path / "ttyUSB7"))
     assert done.returncode == 2 and "cannot open serial port" in done.stderr and "hint:" in done.stderr
+
+
+@pytest.mark.parametrize("answer", ["r", "c"])
+def test_cli_sigint_on_a_terminal_pauses_then_resumes_or_cancels(fake_marlin_factory, tmp_path, answer):
+    sim = fake_marlin_factory(line_delay=0.005)
+    commands = job(300)
+    gcode = tmp_path / "job.gcode"
+    gcode.write_text("\n".join(commands) + "\n")
+    master, slave = os.openpty()  # the user's terminal
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "layercode", "print", str(gcode), "--port", sim.path,
+                                 "--timeout", "1"], cwd=ROOT, stdin=slave, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 20
+        while len(sim.executed) < 40 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGINT)
+        seen = []
+        while not any("paused: type r" in line for line in seen):
+            line = proc.stderr.readline()
+            assert line, "".join(seen)  # the prompt must come before the job ends
+            seen.append(line)
+        paused_at = len(sim.executed)
+        time.sleep(0.3)
+        assert len(sim.executed) == paused_at < 300  # nothing is sent while paused
+        os.write(master, f"{answer}\n".encode())
+        out, err = proc.communicate(timeout=30)
+        err = "".join(seen) + err
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert "Traceback" not in err
+    if answer == "r":
+        assert proc.returncode == 0, err
+        assert sim.executed == commands
+    else:
+        assert proc.returncode == 2 and "print cancelled after" in err
+        assert sim.executed == commands[:paused_at] + list(CANCEL_SEQUENCE)
+
+
+class ScriptedPort:
+    """A serial port whose printer answers each written line with ``reply(line)``."""
+
+    def __init__(self, reply):
+        self.reply, self.written, self.pending = reply, [], b""
+        self.in_waiting = 0
+
+    def write(self, data):
+        line = data.decode().strip()
+        self.written.append(line)
+        self.pending += self.reply(line).encode()
+
+    def read(self, size=1):
+        data, self.pending = self.pending, b""
+        if not data:
+            time.sleep(0.001)
+        return data
+
+
+def test_resend_of_a_line_from_an_earlier_batch():
+    refused_once = []
+
+    def reply(line):
+        if line.startswith("N2 ") and not refused_once:  # Marlin says line 1 never arrived
+            refused_once.append(line)
+            return "Error:Line Number is not Last Line Number+1, Last Line: 0\nResend: 1\nok\n"
+        return "ok\n"
+
+    port = ScriptedPort(reply)
+    streamer = MarlinStreamer(port, timeout=0.2)
+    streamer.connect()
+    streamer.send(["G28"])
+    result = streamer.send(["G1 X1", "G1 X2"])
+    assert [line.split("*")[0] for line in port.written] == [
+        "N0 M110 N0", "N1 G28", "N2 G1 X1", "N1 G28", "N2 G1 X1", "N3 G1 X2"]
+    assert result.acked == 2 and result.resends == 1
+
+
+def test_endless_refusal_ends_with_clear_error():
+    port = ScriptedPort(lambda line: "ok\n" if "M110" in line else
+                        "Error:checksum mismatch, Last Line: 0\nResend: 1\nok\n")
+    streamer = MarlinStreamer(port, timeout=0.2)
+    streamer.connect()
+    with pytest.raises(MarlinError, match="keeps refusing line 1.*checksum mismatch"):
+        streamer.send(["G28"])
+    assert 20 < len(port.written) < 40

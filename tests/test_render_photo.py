@@ -82,10 +82,9 @@ def test_band_thickness_along_a_box_face():
         assert len(inside) >= 3
         assert np.all(alpha[inside])
         assert np.all(red_rows[inside] == (colors[k] == RED)), k
-    run_lengths = np.diff(np.flatnonzero(np.diff(red_rows[alpha].astype(int)))).astype(float)
-    ratios = run_lengths / run_lengths.min()
-    planned = np.diff(edges)[1:-1] / np.diff(edges)[1:-1].min()
-    assert np.allclose(ratios, planned, atol=0.25)
+    run_lengths = np.diff(np.flatnonzero(np.diff(red_rows[alpha].astype(int))))  # top to bottom
+    projected = -np.diff(boundary_rows)[1:-1][::-1]
+    assert np.allclose(run_lengths, projected, atol=1.01)
 
 
 def test_top_face_on_a_band_edge_takes_the_band_below():
@@ -95,27 +94,30 @@ def test_top_face_on_a_band_edge_takes_the_band_below():
     assert is_red(result.rgba[top[1], top[0], :3])
 
 
-def silhouette(camera, mesh):
-    """Union of the projected triangles, rasterised with 1/256 px precision."""
-    mask = np.zeros((camera.height, camera.width), np.uint8)
-    tri = project(camera, mesh.vertices)[mesh.faces]
-    shift = 8
-    pts = np.round((tri - 0.5) * (1 << shift)).astype(np.int32)
-    cv2.fillPoly(mask, list(pts), 1, lineType=cv2.LINE_8, shift=shift)
-    return mask.astype(bool)
+def coverage(camera, mesh, factor=8):
+    """Share of each pixel covered by the union of the projected triangles (rasterised at 8×)."""
+    big = np.zeros((camera.height * factor, camera.width * factor), np.uint8)
+    tri = project(camera, mesh.vertices)[mesh.faces] * factor
+    shift = 4
+    for triangle in np.round((tri - 0.5) * (1 << shift)).astype(np.int32):
+        cv2.fillConvexPoly(big, triangle, 1, lineType=cv2.LINE_8, shift=shift)
+    return big.reshape(camera.height, factor, camera.width, factor).mean(axis=(1, 3))
 
 
 @pytest.mark.parametrize("view", [(30, 25), (200, -40), (90, 0)])
 def test_alpha_matches_silhouette(view):
     mesh = bracket()
-    result = render(mesh, *stripes(42, 3), "z", view, 200)
-    expected = silhouette(result.camera, mesh)
-    drawn = result.rgba[..., 3] >= 128
-    wrong = expected ^ drawn
-    border = cv2.morphologyEx(expected.astype(np.uint8), cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)).astype(bool)
-    assert wrong.sum() <= 0.01 * expected.sum()
-    assert np.all(border[wrong])
-    assert (expected & drawn).sum() / (expected | drawn).sum() > 0.98
+    result = render(mesh, *stripes(42, 3), "z", view, 200, antialias=4)
+    expected = coverage(result.camera, mesh, 16)
+    alpha = result.rgba[..., 3] / 255.0
+    error = np.abs(alpha - expected)
+    outline = ((expected > 0) & (expected < 1)) | ((alpha > 0) & (alpha < 1))
+    assert expected.sum() > 5000 and outline.sum() > 300
+    assert error[outline].mean() < 0.08
+    assert error.max() < 0.4
+    assert np.all(alpha[expected == 0] == 0)
+    inner = cv2.erode((expected == 1).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    assert np.all(alpha[inner] == 1)
 
 
 def test_antialiased_edges_have_intermediate_alpha_and_colours():
@@ -128,9 +130,19 @@ def test_antialiased_edges_have_intermediate_alpha_and_colours():
     outline = cv2.morphologyEx((hard.rgba[..., 3] > 0).astype(np.uint8), cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8))
     assert partial.sum() > 0.5 * np.pi * smooth.rgba.shape[0] * 0.85
     assert np.all(outline.astype(bool)[partial])
-    centre_column = smooth.rgba[30:130, 80, :3].astype(int)
-    mixed = (~is_red(centre_column)) & (~is_blue(centre_column))
-    assert mixed.sum() >= 3  # band edges blend the two colours
+    def blended_share(image):
+        found = total = 0
+        for c in range(50, 111, 5):
+            labels, red = hard.labels[:, c], image[:, c, 0].astype(int)
+            for r in range(30, 130):
+                if labels[r] >= 0 and labels[r + 1] >= 0 and labels[r] != labels[r + 1]:
+                    low, high = sorted((red[r - 3], red[r + 4]))
+                    total += 1
+                    found += any(low + 10 < red[k] < high - 10 for k in (r, r + 1))
+        return found / total
+
+    assert blended_share(hard.rgba) == 0
+    assert blended_share(smooth.rgba) > 0.5  # band edges blend the two colours
 
 
 def plate_with_tower():
@@ -163,11 +175,13 @@ def test_shadow_darkens_only_the_occluded_lit_surface():
     assert np.allclose(hit[:, 2], 4.0, atol=1e-3)
     toward = light_vector(light, cam)
     assert toward[2] > 0
-    # walking from the point towards the light meets the tower's footprint
-    t = (30 - hit[:, 2]) / toward[2]
-    reach = hit + np.linspace(0, 1, 50)[:, None, None] * (t[None, :, None] * toward)
-    inside = (np.abs(reach[..., 0]) <= 5.01) & (np.abs(reach[..., 1]) <= 5.01) & (reach[..., 2] <= 34)
-    assert np.all(inside.any(axis=0))
+    # the ray from each such point towards the light passes through the tower (slab test)
+    low, high = np.array([-5, -5, 4.0]), np.array([5, 5, 34.0])
+    with np.errstate(divide="ignore"):
+        t0, t1 = (low - hit) / toward, (high - hit) / toward
+    near = np.minimum(t0, t1).max(axis=1)
+    far = np.maximum(t0, t1).min(axis=1)
+    assert np.all((near <= far) & (far > 0))
 
 
 def test_convex_shape_casts_no_shadow_on_itself():
@@ -207,11 +221,14 @@ def test_background_colour_and_blur():
     mesh = box((20, 20, 30))
     edges, colors = stripes(30, 3)
     sharp = render(mesh, edges, colors, "z", (30, 20), 128, background="#102030")
-    assert np.all(sharp.rgba[sharp.labels < 0][:, :3] == [16, 32, 48])
+    empty = render(mesh, edges, colors, "z", (30, 20), 128).rgba[..., 3] == 0
+    assert np.all(sharp.rgba[empty][:, :3] == [16, 32, 48])
+    assert not np.any(np.all(sharp.rgba[~empty][:, :3] == [16, 32, 48], axis=1))
     assert np.all(sharp.rgba[..., 3] == 255)
     blurred = render(mesh, edges, colors, "z", (30, 20), 128, background="#102030", blur=2.0)
-    grad = lambda im: np.abs(np.diff(im[..., :3].astype(int), axis=0)).mean()
-    assert grad(blurred.rgba) < 0.7 * grad(sharp.rgba)
+    def steepest(image):
+        return np.percentile(np.abs(np.diff(image[..., :3].astype(int), axis=0)), 99.5)
+    assert steepest(blurred.rgba) < 0.5 * steepest(sharp.rgba)
     transparent = render(mesh, edges, colors, "z", (30, 20), 128, blur=2.0).rgba[..., 3]
     assert ((transparent > 0) & (transparent < 255)).sum() > ((sharp.labels >= 0).sum() ** 0.5) * 4
 
@@ -219,6 +236,7 @@ def test_background_colour_and_blur():
 def test_view_direction_conventions():
     mesh = box((20, 20, 40))
     edges, colors = stripes(40, 5)
+    edges[1:-1] += 0.3  # no band edge exactly on a pixel centre's height
     side = render(mesh, edges, colors, "z", (0, 0), 120, antialias=1).labels
     rows_vary = np.any(np.diff(side, axis=0)[side[1:] >= 0] != 0)
     cols_vary = np.any((np.diff(side, axis=1) != 0) & (side[:, 1:] >= 0) & (side[:, :-1] >= 0))
@@ -228,7 +246,7 @@ def test_view_direction_conventions():
     assert set(np.unique(above)) == {-1, len(colors) - 1}  # from above only the top band shows
     towards, up = view_vectors("x", 0, 0)
     assert np.allclose(towards, [0, 1, 0]) and np.allclose(up, [1, 0, 0])
-    lying = render(mesh, [0, 20, 40], [BLUE, RED], "y", (0, 0), 120, antialias=1).labels
+    lying = render(mesh, [0, 10, 40], [BLUE, RED], "y", (0, 0), 120, antialias=1).labels
     assert set(np.unique(lying)) == {-1, 0, 1}
 
 
@@ -261,3 +279,23 @@ def test_bad_arguments():
     plan = make_plan(60.0, 7, PayloadFormat(bits=12, check="crc4"), copies=1)
     with pytest.raises(LayerCodeError, match="60.00 mm tall part"):
         render_plan(mesh, plan, size=16)
+
+
+def test_sphere_views_spread_and_skip_the_poles():
+    from layercode.render import sphere_views
+    views = sphere_views(30, max_abs_elevation=70)
+    assert len(views) == 30
+    elevations = np.array([e for _, e in views])
+    assert np.all(np.abs(elevations) <= 70)
+    assert abs(elevations.mean()) < 1e-6
+    towards = np.array([view_vectors("z", *v)[0] for v in views])
+    nearest = np.sort(towards @ towards.T, axis=1)[:, -2]
+    assert nearest.max() < np.cos(np.radians(20))  # no two views closer than 20°
+
+
+def test_reusing_a_camera_gives_the_same_image():
+    mesh = box((20, 20, 30))
+    edges, colors = stripes(30, 3)
+    first = render(mesh, edges, colors, "z", (45, 30), (80, 60))
+    again = render(mesh, edges, colors, camera=first.camera)
+    assert np.array_equal(first.rgba, again.rgba)

@@ -44,6 +44,7 @@ class LayerCodePlugin(Extension):
         self._message: Optional[Message] = None
         self._backend = None
         self.last_report: Dict[str, Any] = {}  # what the last save did, for tests and the log
+        self.last_coarse: List[str] = []
 
         ContainerRegistry.getInstance().containerLoadComplete.connect(self._onContainerLoadComplete)
         self._application.globalContainerStackChanged.connect(self._onGlobalStackChanged)
@@ -162,11 +163,13 @@ class LayerCodePlugin(Extension):
         plan = self._plan(stack, tag, nodes)
         coarse = self._coarseSlice(stack, plan.printing.h1, plan.printing.first_layer, nodes)
         sliced = time.monotonic()
+        self.last_report.update(fine_chunks=len(fine), coarse_chunks=len(coarse))
+        self.last_coarse = coarse  # kept for diagnostics (tests compare it with Cura's own slice at h1)
         spliced = tagging.splice(list(fine), coarse, plan)
         gcode_dict[plate] = spliced
         setattr(scene, "gcode_dict", gcode_dict)
         done = time.monotonic()
-        self.last_report.update(embedded=True, plan=tagging.describe_plan(plan),
+        self.last_report.update(embedded=True, plan=tagging.describe_plan(plan), h1=plan.printing.h1,
                                 coarse_slice_s=round(sliced - start, 3), splice_s=round(done - sliced, 3))
         Logger.log("i", "LayerCode: %s", self.last_report)
         self._show("Embedded " + tagging.describe_plan(plan) + ".", "POSITIVE")
@@ -226,6 +229,7 @@ class LayerCodePlugin(Extension):
                     settings.update({s.name: s.value.decode("utf-8") if isinstance(s.value, bytes) else s.value
                                      for s in recorder.repeated.get("settings", [])})
                 meshes.append((_stl(vertices), settings))
+            _expandTokens(job, stack, global_settings, extruders)
         global_settings.update(layer_height=h1, layer_height_0=first_layer)
         for settings in extruders:
             settings.pop("layer_height", None)
@@ -238,6 +242,34 @@ class LayerCodePlugin(Extension):
             dirs.add(os.path.join(os.path.dirname(path), "extruders"))
         dirs = sorted(d for d in dirs if os.path.isdir(d))
         return tagging.coarse_slice(engine, definition, dirs, global_settings, extruders, meshes)
+
+
+GCODE_KEYS = ("machine_start_gcode", "machine_end_gcode")
+EXTRUDER_GCODE_KEYS = ("machine_extruder_start_code", "machine_extruder_end_code")
+
+
+def _expandTokens(job, stack, global_settings: Dict[str, Any], extruders: List[Dict[str, Any]]) -> None:
+    """Replace {setting} tokens in start/end G-code as Cura does; blank them if that is not possible
+    (the splice keeps the fine slice's start and end G-code, so the coarse one's only must parse)."""
+    try:
+        tokens = {"-1": job._buildReplacementTokens(stack)}
+        for extruder in stack.extruderList:
+            tokens[str(extruder.getProperty("extruder_nr", "value"))] = job._buildReplacementTokens(extruder)
+        job._all_extruders_settings = tokens
+        initial = Application.getInstance().getExtruderManager().getInitialExtruderNr()
+        for key in GCODE_KEYS:
+            global_settings[key] = job._expandGcodeTokens(str(global_settings.get(key, "")), initial)
+        for nr, settings in enumerate(extruders):
+            for key in EXTRUDER_GCODE_KEYS:
+                if key in settings:
+                    settings[key] = job._expandGcodeTokens(str(settings[key]), nr)
+    except Exception:
+        Logger.log("w", "LayerCode: start/end G-code tokens not expanded; the coarse slice gets none")
+        for key in GCODE_KEYS:
+            global_settings[key] = ""
+        for settings in extruders:
+            for key in EXTRUDER_GCODE_KEYS:
+                settings.pop(key, None)
 
 
 class _Recorder:

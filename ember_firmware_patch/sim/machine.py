@@ -1,8 +1,10 @@
 """Integrates motor controller commands and checks the two-tray invariants.
 
 Units: rotation in deci-degrees of tray (1800 = half a turn), Z in microns above
-the PDMS (the start position).  The rotation home flag sits at angle 0 (tray 0 in
-exposure position); the Z home switch at the top, z_top_um above the PDMS.
+the PDMS (the start position).  The rotation home flag sits at multiples of a full
+turn (tray 0 in exposure position; tray 1 is half a turn away); the angle is kept
+unwound, so that winding up the plate shows.  The Z home switch is at the top,
+z_top_um above the PDMS.
 Moves run one after another, as the AVR executes them.
 """
 
@@ -52,8 +54,7 @@ class MotorController:
         self.limits = limits
         self.angle = limits.initial_angle
         self.z = limits.initial_z_um
-        self.z_homed = False
-        self.r_homed = False
+        self.reference = None   # unwound angle of tray 0 since the last homing
         self.settings = {}
         self.batch = 0
         self.report = Report()
@@ -119,9 +120,9 @@ class MotorController:
                 return
             to_flag = (-self.angle) % FULL_TURN
             self._rotate(to_flag if to_flag <= cmd.value else cmd.value)
-            if to_flag <= cmd.value:
-                self.angle = 0
-                self.r_homed = True
+            if to_flag <= cmd.value and self.z == self.limits.z_top_um:
+                # homed at the top (start of a print): new reference for tray 0
+                self.reference = self.angle
         else:
             self._fail("protocol", f"unknown rotation action {cmd.action}")
 
@@ -132,7 +133,6 @@ class MotorController:
             delta = cmd.value
         elif cmd.action == P.HOME:
             delta = min(cmd.value, self.limits.z_top_um - self.z)
-            self.z_homed = True
         else:
             self._fail("protocol", f"unknown Z action {cmd.action}")
             return
@@ -153,6 +153,13 @@ class MotorController:
         elif (self.angle // HALF_TURN) % 2 != tray:
             self._fail("expose-tray", f"layer {layer}: tray {(self.angle // HALF_TURN) % 2}"
                        f" under the platform, tray {tray} wanted")
+        elif self.reference is None:
+            self._fail("expose-unhomed", f"layer {layer}: the rotation was never "
+                       "homed at the top")
+        elif self.angle - self.reference not in (0, HALF_TURN):
+            self._fail("winding", f"layer {layer}: the plate has turned "
+                       f"{self.angle - self.reference} since homing; swaps must "
+                       "alternate so that it stays at 0 or 1800")
         if self.batch:
             self._fail("expose-moving", f"layer {layer}: {self.batch} commands still "
                        "queued at exposure")
@@ -179,10 +186,5 @@ def replay(events, limits: Limits = Limits()) -> Report:
             mc.command(ev[1])
         else:
             mc.expose(*ev[1:])
-    signs = mc.report.turn_signs
-    for i in range(1, len(signs)):
-        if signs[i] == signs[i - 1]:
-            mc.report.violations.append(Violation(
-                -1, "turn-direction", f"half turns {i} and {i + 1} go the same way"))
     mc.report.final_angle, mc.report.final_z_um = mc.angle, mc.z
     return mc.report

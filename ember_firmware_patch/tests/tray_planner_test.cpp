@@ -198,7 +198,7 @@ void TestUnJam()
     CHECK(p.PlanUnJam(m, 5000, false, &b, &err));
     int up = IndexOf(b, MC_Z_ACTION_REG, MC_MOVE, 60000);
     int home = IndexOf(b, MC_ROT_ACTION_REG, MC_HOME, 3600);
-    int back = IndexOf(b, MC_ROT_ACTION_REG, MC_MOVE, 1800);
+    int back = IndexOf(b, MC_ROT_ACTION_REG, MC_MOVE, -1800);
     int down = IndexOf(b, MC_Z_ACTION_REG, MC_MOVE, -60000);
     int sep = IndexOf(b, MC_ROT_ACTION_REG, MC_MOVE, -600);
     CHECK(up >= 0 && up < home && home < back && back < down && down < sep);
@@ -349,7 +349,8 @@ Batch Separate(const LayerMoves& m)
     Batch b;
     b.push_back(C(MC_ROT_SETTINGS_REG, MC_JERK, 100000));
     b.push_back(C(MC_ROT_SETTINGS_REG, MC_SPEED, 12 * 3600));
-    b.push_back(C(MC_ROT_ACTION_REG, MC_MOVE, -m.rotationMilliDeg / 100));
+    if (m.rotationMilliDeg / 100 != 0)
+        b.push_back(C(MC_ROT_ACTION_REG, MC_MOVE, -m.rotationMilliDeg / 100));
     b.push_back(C(MC_Z_SETTINGS_REG, MC_JERK, 100000));
     b.push_back(C(MC_Z_SETTINGS_REG, MC_SPEED, 3000 * 60));
     b.push_back(C(MC_Z_ACTION_REG, MC_MOVE, m.zLiftMicrons));

@@ -9,13 +9,16 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from layercode.commands.common import add_layout_args, add_payload_args, plan_from_args
+from layercode.atomic import check_not_input
 from layercode.errors import LayerCodeError
 
 METHODS = ("layer-height", "two-color")
 SLICERS = ("prusa", "cura")
+THICK_LAYER = 0.32  # mm, 80 % of the common 0.4 mm nozzle
 
 
 def register(sub) -> None:
@@ -28,7 +31,7 @@ def register(sub) -> None:
     add_layout_args(p)
     p.add_argument("--method", choices=METHODS, default="layer-height",
                    help="layer-height: fine/coarse layers (default); two-color: two extruders")
-    p.add_argument("--slicer", choices=SLICERS, default="prusa",
+    p.add_argument("--slicer", choices=SLICERS, default=None,
                    help="layer-height output: prusa = 3MF with a layer-height profile (default), "
                         "cura = plan JSON for the Cura plugin / gcode splice")
     p.add_argument("--h0", type=float, default=0.1, metavar="MM",
@@ -46,6 +49,10 @@ def register(sub) -> None:
 
 
 def check_output(args) -> None:
+    if args.method == "two-color" and args.slicer == "cura":
+        raise LayerCodeError("--method two-color writes a PrusaSlicer-style 3MF; --slicer cura is for "
+                             "--method layer-height", "drop --slicer cura, or use --method layer-height")
+    args.slicer = args.slicer or "prusa"
     suffix = Path(args.output).suffix.lower()
     wants_3mf = args.method == "two-color" or args.slicer == "prusa"
     if wants_3mf and suffix != ".3mf":
@@ -60,6 +67,10 @@ def check_output(args) -> None:
         if Path(path).resolve() == Path(args.mesh).resolve():
             raise LayerCodeError(f"output {path} is the input mesh", "choose another output path; "
                                  "inputs are never overwritten")
+        check_not_input(path, None if str(args.mesh).startswith("shape:") else args.mesh)
+        if not Path(path).resolve().parent.is_dir():
+            raise LayerCodeError(f"cannot write {path}: folder {Path(path).parent} does not exist",
+                                 "create the folder first")
 
 
 def printing_from_args(args):
@@ -79,6 +90,9 @@ def printing_from_args(args):
             raise LayerCodeError(f"-{name} {value:g} is not a whole number",
                                  "the layer-height method needs whole-number M and N (layers on both "
                                  "printing grids); e.g. -M 2 -N 4")
+    if max(first, args.h0 * args.k) > THICK_LAYER:
+        print(f"note: layers of {max(first, args.h0 * args.k):g} mm are thick for a 0.4 mm nozzle; PrusaSlicer "
+              "refuses a first layer thicker than the nozzle (set --first-layer)", file=sys.stderr)
     return Printing(h0=args.h0, k=args.k, first_layer=first)
 
 
@@ -97,6 +111,10 @@ def two_color_plan(args, height: float):
     first = args.first_layer if args.first_layer is not None else args.layer_height
     if not first > 0:
         raise LayerCodeError(f"--first-layer must be positive (got {first})")
+    if args.h is not None and abs(args.h / args.layer_height - round(args.h / args.layer_height)) > 1e-6:
+        raise LayerCodeError(f"--h {args.h:g} is not a multiple of --layer-height {args.layer_height:g}",
+                             f"try --h {max(1, round(args.h / args.layer_height)) * args.layer_height:g}, "
+                             "or drop --layer-height")
     # make_plan snaps h to multiples of h1 = k·h0 anchored at the first layer: k = 2 with
     # h0 = layer/2 gives the grid first + n·layer; the two-colour plan carries no printing heights.
     grid = Printing(h0=args.layer_height / 2, k=2, first_layer=first)

@@ -53,8 +53,10 @@ def run(args) -> int:
     bar = None if args.no_progress else ProgressBar(len(commands))
 
     def on_change(state: str, source: str) -> None:
-        if bar:
-            bar.pause() if state != RUNNING else bar.resume()
+        if bar and state == RUNNING:
+            bar.resume()
+        elif bar:
+            bar.pause()
         note = {PAUSED: "pausing after the line in flight", RUNNING: "resuming", CANCEL: "cancelling"}[state]
         print(f"\n{note} (asked by {source})", file=sys.stderr)
 
@@ -71,7 +73,7 @@ def run(args) -> int:
     try:
         streamer = MarlinStreamer(port, timeout=args.timeout, control=control,
                                   on_progress=bar.update if bar else None,
-                                  log=lambda text: print(f"\n{text}", file=sys.stderr))
+                                  log=lambda text: print(f"\nprinter: {text}", file=sys.stderr))
         streamer.connect()
         result = streamer.stream(commands)
     finally:

@@ -36,17 +36,18 @@ class Settings:
     """Tunable constants of the decoder (units in the names; ``_px`` at the working scale)."""
 
     probe_side_px: int = 512          # long side of the first, coarse look
-    target_width_px: float = 10.0     # mean stripe width wanted at the working scale
+    target_width_px: float = 12.0     # mean stripe width wanted at the working scale
     max_upscale: float = 4.0
     min_stripe_px: float = 2.0        # narrower stripes at full resolution: refuse
-    min_separation: float = 1.5       # colour clusters closer than this (pooled σ): no two colours
-    per_edge: int = 48                # thickness samples per region pair
+    min_separation: float = 0.8       # colour clusters closer than this (pooled σ): no two colours
+    cell_widths: float = 4.0          # boundary pieces are cut into squares of this many stripe widths
+    per_edge: int = 16                # thickness samples per boundary piece
     delta: float = 0.35               # direction agreement of consecutive steps (paper's Δ)
     min_paths: int = 64               # early termination: paths before the agreement check (K)
     agree: float = 0.8                # early termination: per-bit agreement
     max_paths: int = 3000
     max_expansions: int = 60000
-    accept_paths: int = 3             # abstain with fewer agreeing paths
+    accept_starts: int = 3            # abstain with fewer independent start crossings
     accept_agreement: float = 0.7     # abstain when a bit is less certain
     accept_share: float = 0.34        # abstain when the length is not the clear favourite
     accept_confidence: float = 0.5
@@ -64,22 +65,41 @@ def _resize(array: np.ndarray, scale: float) -> np.ndarray:
     return cv2.resize(array, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC)
 
 
-def _labels_at(photo: Photo, scale: float, model, settings: Settings, width_px: float | None):
-    rgb = _resize(photo.rgb, scale)
-    alpha = None if photo.alpha is None else _resize(photo.alpha, scale)
-    mask = segment.foreground_mask(rgb, alpha, erode_px=1)
-    lab = segment.to_lab(rgb)
-    mask = segment.reject_highlights_shadows(lab[..., 0], mask)
-    shading = 4 * (width_px or 8.0)
-    feats = segment.colour_features(rgb, lab, photo.grey, shading)
+def _labels_at(photo: Photo, scale: float, model, background, width_px: float | None, box=None):
+    """(mask, colour model, background, labels) of the photo (cropped to ``box`` = (x0, y0,
+    x1, y1) full-resolution px) resized by ``scale``."""
+    rgb, alpha = photo.rgb, photo.alpha
+    if box is not None:
+        x0, y0, x1, y1 = box
+        rgb = rgb[y0:y1, x0:x1]
+        alpha = None if alpha is None else alpha[y0:y1, x0:x1]
+    rgb = _resize(rgb, scale)
+    alpha = None if alpha is None else _resize(alpha, scale)
+    if alpha is None and background is None:
+        background = segment.estimate_background(rgb)
+    mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background)
+    light = segment.lightness(rgb)
+    mask = segment.reject_highlights_shadows(light, mask)
+    feats = segment.colour_features(rgb, light, photo.grey, 4 * (width_px or 8.0))
     if model is None:
         if mask.sum() < 50:
-            return rgb, mask, None, None
-        model = segment.fit_colour_model(feats[mask], lab[..., 0][mask])
+            return mask, None, background, None
+        model = segment.fit_colour_model(feats[mask], light[mask])
         if model is None:
-            return rgb, mask, None, None
+            return mask, None, background, None
     labels = segment.label_colours(feats, model, mask, smooth=3)
-    return rgb, mask, model, labels
+    return mask, model, background, labels
+
+
+def _object_box(mask: np.ndarray, probe: float, shape: tuple[int, int], margin_px: int = 8):
+    """Bounding box (x0, y0, x1, y1) at full resolution of the probe ``mask``."""
+    ys, xs = np.nonzero(mask)
+    h, w = shape
+    x0 = max(0, int(xs.min() / probe) - margin_px)
+    y0 = max(0, int(ys.min() / probe) - margin_px)
+    x1 = min(w, int((xs.max() + 1) / probe) + margin_px)
+    y1 = min(h, int((ys.max() + 1) / probe) + margin_px)
+    return x0, y0, x1, y1
 
 
 def _formats(bits: int | None, check: str, ecc_symbols: int):
@@ -117,7 +137,7 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
 
     # 1. A coarse look: colours, object, stripe width.
     probe = min(1.0, settings.probe_side_px / max(h0, w0))
-    _, mask, model, labels = _labels_at(photo, probe, None, settings, None)
+    mask, model, background, labels = _labels_at(photo, probe, None, None, None)
     if labels is None:
         return _no_tag("no object in the photo (empty scene)", start, stages)
     stages["colour_separation"] = round(model.d, 2)
@@ -134,18 +154,21 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     # 2. The working scale.
     scale = min(settings.max_upscale, settings.target_width_px / width_full)
     stages["scale"] = round(scale, 3)
-    if abs(scale - probe) > 1e-3:
-        rgb, mask, model, labels = _labels_at(photo, scale, model, settings, settings.target_width_px)
+    box = _object_box(mask, probe, (h0, w0))
+    stages["box"] = list(box)
+    mask, model, background, labels = _labels_at(photo, scale, model, background, settings.target_width_px, box)
     width = regions.layer_width(labels)
     if not math.isfinite(width):
         return _no_tag("no stripes at the working scale", start, stages)
 
     # 3. Regions, edges, thickness ratios.
     reg = regions.label_regions(labels, min_area=max(4, int(0.15 * width * width)))
-    samples = regions.thickness_samples(reg.ids, labels, sigma=max(1.0, width / 4), max_len=8 * width,
-                                        per_edge=settings.per_edge)
-    edges = ratios.edge_table(samples)
-    stages.update(regions=reg.count, edges=len(edges))
+    bnd = regions.boundary(reg.ids, labels, sigma=max(1.0, width / 4), cell_px=settings.cell_widths * width)
+    if bnd.segments == 0:
+        return _no_tag("no boundaries between black and white regions", start, stages)
+    samples = regions.thickness_samples(reg.ids, bnd, max_len=6 * width, per_segment=settings.per_edge)
+    edges = ratios.edge_table(samples, bnd.seg_a, bnd.seg_b)
+    stages.update(regions=reg.count, pieces=len(edges))
     good = np.isfinite(edges.r) & (edges.n >= 3)
     if M is None:
         mix = ratios.fit_log_m(edges.r[good], np.minimum(edges.n[good], 20))
@@ -160,16 +183,18 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
         return _no_tag(f"estimated M = {math.exp(log_m):.2f} is not below the marker ratio N = {N}", start, stages)
     markers = ratios.find_markers(edges, reg.count, log_m, log_n)
     stages["markers"] = int(len(markers))
-    detail = dict(scale=scale, regions=reg, labels=labels) if keep_detail else None
+    detail = dict(scale=scale, box=box, regions=reg, labels=labels, boundary=bnd) if keep_detail else None
     if len(markers) == 0:
         return _no_tag("no marker layer found", start, stages, detail)
 
     # 4. Paths, votes.
-    graph = walk.build_graph(edges)
+    graph = walk.build_graph(edges, samples)
     rule = walk.StepRule(log_m, log_n)
+    starts = walk.start_crossings(graph, rule)
+    stages["starts"] = len(starts)
     max_pairs = total_bits(PayloadFormat(bits, check, ecc_symbols)) + 2 if bits is not None else 130
     groups, examined = walk.collect_paths(
-        graph, [int(m) for m in markers], rule, accept, delta=settings.delta, max_pairs=max_pairs,
+        graph, starts, rule, accept, delta=settings.delta, max_pairs=max_pairs,
         min_paths=settings.min_paths, agree=settings.agree, max_paths=settings.max_paths,
         max_expansions=settings.max_expansions)
     total = sum(len(v) for v in groups.values())
@@ -179,12 +204,13 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
         return _no_tag("no complete path between two markers", start, stages, detail)
 
     best = None
-    for length in sorted(groups, key=lambda L: -len(groups[L]))[:3]:
+    total_starts = sum(len({p.crossings[0] for p in g}) for g in groups.values())
+    for length in sorted(groups, key=lambda L: -len({p.crossings[0] for p in groups[L]}))[:3]:
         fmt = fmt_for(length)
         v = walk.vote(groups[length])
         payload = decode_payload(v.bits, fmt)
-        share = v.count / total
-        conf = v.min_agreement * share * (1 - 0.5 ** v.count)
+        share = v.starts / total_starts
+        conf = v.min_agreement * share * (1 - 0.5 ** v.starts)
         cand = (payload.check != "failed", conf, length, fmt, v, payload, share)
         if best is None or cand[:2] > best[:2]:
             best = cand
@@ -193,12 +219,12 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
         detail["paths"] = v.paths
     result = DecodeResult(False, bits=v.bits, id=payload.id, check=payload.check, confidence=conf,
                           paths=v.count, format=fmt.to_dict(), stages=stages, detail=detail)
-    stages.update(min_agreement=round(v.min_agreement, 3), share=round(share, 3))
+    stages.update(min_agreement=round(v.min_agreement, 3), share=round(share, 3), vote_starts=v.starts)
     reasons = []
     if payload.check == "failed":
         reasons.append("the check bits do not match")
-    if v.count < settings.accept_paths:
-        reasons.append(f"only {v.count} path(s) agree")
+    if v.starts < settings.accept_starts:
+        reasons.append(f"only {v.starts} independent start(s) agree")
     if v.min_agreement < settings.accept_agreement:
         reasons.append(f"a bit is uncertain (agreement {v.min_agreement:.2f})")
     if share < settings.accept_share:

@@ -14,19 +14,23 @@ from layercode.decode.regions import Samples
 
 @dataclass
 class Edges:
-    """Adjacent region pairs ``a`` < ``b`` (int arrays, one row per edge).
+    """Boundary pieces between adjacent regions ``a`` < ``b`` (one row per piece, indexed by
+    the piece number of :class:`~layercode.decode.regions.Boundary`).
 
     ``r``: median log ratio log h_b − log h_a over the samples where neither side was censored
     (NaN when none); ``n``: how many; ``spread``: their median absolute deviation;
     ``b_thicker`` / ``a_thicker``: median of log h_b − log h_a (resp. its negative) including
     the samples where only the thicker side was censored (lower bounds), for marker tests;
-    ``v``: unit mean normal from a into b (x, y); ``length``: boundary points sampled.
+    ``log_ha``/``log_hb``: median log thickness (px) of a and b there (uncensored samples);
+    ``v``: unit mean normal from a into b (x, y); ``length``: samples taken.
     """
 
     a: np.ndarray
     b: np.ndarray
     r: np.ndarray
     n: np.ndarray
+    log_ha: np.ndarray
+    log_hb: np.ndarray
     spread: np.ndarray
     b_thicker: np.ndarray
     a_thicker: np.ndarray
@@ -44,7 +48,7 @@ def _group_median(key: np.ndarray, value: np.ndarray, groups: int) -> tuple[np.n
     if len(key) == 0:
         return med, count
     order = np.lexsort((value, key))
-    k, v = key[order], value[order]
+    v = value[order]
     starts = np.r_[0, np.cumsum(count)[:-1]]
     has = count > 0
     lo = starts[has] + (count[has] - 1) // 2
@@ -53,32 +57,26 @@ def _group_median(key: np.ndarray, value: np.ndarray, groups: int) -> tuple[np.n
     return med, count
 
 
-def edge_table(samples: Samples, min_points: int = 3) -> Edges:
-    """Aggregate thickness samples per region pair (edges with fewer than ``min_points``
-    boundary points are dropped)."""
-    if len(samples) == 0:
-        empty = np.zeros(0)
-        return Edges(empty.astype(int), empty.astype(int), empty, empty.astype(int), empty, empty, empty,
-                     np.zeros((0, 2)), empty.astype(int))
-    pair = samples.a.astype(np.int64) * (int(samples.b.max()) + 1) + samples.b
-    uniq, edge, length = np.unique(pair, return_inverse=True, return_counts=True)
-    m = len(uniq)
-    a = (uniq // (int(samples.b.max()) + 1)).astype(np.int64)
-    b = (uniq % (int(samples.b.max()) + 1)).astype(np.int64)
-    ok = (samples.h_a > 0) & (samples.h_b > 0) & (samples.next_a != samples.b) & (samples.next_b != samples.a)
+def edge_table(samples: Samples, seg_a: np.ndarray, seg_b: np.ndarray) -> Edges:
+    """Aggregate the thickness samples per boundary piece (``seg_a``/``seg_b``: its regions)."""
+    m = len(seg_a)
+    edge = samples.segment
+    ok = (samples.h_a > 0) & (samples.h_b > 0)
     r_s = np.log(np.maximum(samples.h_b, 1e-3)) - np.log(np.maximum(samples.h_a, 1e-3))
     both = ok & ~samples.cens_a & ~samples.cens_b
     r, n = _group_median(edge[both], r_s[both], m)
     dev, _ = _group_median(edge[both], np.abs(r_s[both] - r[edge[both]]), m)
+    log_ha, _ = _group_median(edge[both], np.log(np.maximum(samples.h_a[both], 1e-3)), m)
+    log_hb, _ = _group_median(edge[both], np.log(np.maximum(samples.h_b[both], 1e-3)), m)
     sel_b = ok & ~samples.cens_a
     b_thicker, _ = _group_median(edge[sel_b], r_s[sel_b], m)
     sel_a = ok & ~samples.cens_b
     a_thicker, _ = _group_median(edge[sel_a], -r_s[sel_a], m)
-    v = np.stack([np.bincount(edge, samples.normal[:, 0], m), np.bincount(edge, samples.normal[:, 1], m)], 1)
+    v = np.stack([np.bincount(edge, samples.normal[:, 0], m), np.bincount(edge, samples.normal[:, 1], m)],
+                 1).astype(np.float64).reshape(m, 2)
     v /= np.linalg.norm(v, axis=1, keepdims=True) + 1e-12
-    keep = length >= min_points
-    return Edges(a[keep], b[keep], r[keep], n[keep], dev[keep], b_thicker[keep], a_thicker[keep], v[keep],
-                 length[keep])
+    length = np.bincount(edge, minlength=m)
+    return Edges(np.asarray(seg_a), np.asarray(seg_b), r, n, log_ha, log_hb, dev, b_thicker, a_thicker, v, length)
 
 
 @dataclass
@@ -124,8 +122,8 @@ def fit_log_m(values: np.ndarray, weights: np.ndarray | None = None, iterations:
             pi = np.clip(nk / nk.sum(), 0.01, None)
             pi /= pi.sum()
             mu = float(np.clip((g[1] * x).sum() / nk[1], 0.15, 1.6))
-            s0 = float(np.clip(np.sqrt((g[0] * x * x).sum() / nk[0]), 0.02, mu / 2.5))
-            s1 = float(np.clip(np.sqrt((g[1] * (x - mu) ** 2).sum() / nk[1]), 0.02, mu / 2.5))
+            s0 = float(np.clip(np.sqrt((g[0] * x * x).sum() / nk[0]), 0.02, min(0.3, mu / 2.5)))
+            s1 = float(np.clip(np.sqrt((g[1] * (x - mu) ** 2).sum() / nk[1]), 0.02, min(0.3, mu / 2.5)))
         loglik = float((w * np.log(total)).sum())
         if best is None or loglik > best.loglik:
             best = Mixture(mu, s0, s1, float(pi[1]), float(pi[2]), loglik)

@@ -97,15 +97,78 @@ def normal_field(labels: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarr
 
 
 @dataclass
-class Samples:
-    """Thickness samples at boundary points, one row per point between regions ``a`` < ``b``.
+class Boundary:
+    """Boundary points between adjacent regions, split into connected pieces.
 
-    ``point`` (x, y) px; ``normal`` unit (x, y) from a into b; ``h_a``, ``h_b`` thickness (px)
-    of a and b measured along the normal; ``cens_a``/``cens_b`` True where the march left the
-    object (the thickness is then a lower bound); ``next_a``/``next_b`` the region reached at
-    the far side (0 when censored).
+    One row per 4-neighbour pixel pair (``p`` in region ``a``, ``q`` in region ``b``, a < b;
+    (y, x) int32); ``segment`` numbers the connected boundary piece the pair lies on, a piece
+    being one region pair and one quadrant of normal direction (so the two sides of a stripe
+    are different pieces even where the boundary wraps round its tip). ``seg_a``/``seg_b``
+    give each piece's regions and ``seg_map`` (int32 H×W, −1 = none) a piece at each pixel.
     """
 
+    p: np.ndarray
+    q: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    normal: np.ndarray
+    segment: np.ndarray
+    seg_a: np.ndarray
+    seg_b: np.ndarray
+    seg_map: np.ndarray
+
+    @property
+    def segments(self) -> int:
+        return len(self.seg_a)
+
+
+def boundary(ids: np.ndarray, labels: np.ndarray, sigma: float, cell_px: float = 0.0) -> Boundary:
+    """All boundary pairs with their unit normal (from a into b, ``sigma`` px smoothing) and
+    their piece: connected, one normal quadrant, and within one ``cell_px`` square of a grid
+    (0 = no grid) so that a piece is local."""
+    p, q = boundary_pairs(ids)
+    ia, ib = ids[p[:, 0], p[:, 1]], ids[q[:, 0], q[:, 1]]
+    swap = ia > ib
+    p[swap], q[swap] = q[swap].copy(), p[swap].copy()
+    ia, ib = np.minimum(ia, ib), np.maximum(ia, ib)
+    nx, ny = normal_field(labels, sigma)
+    g = np.stack([nx[p[:, 0], p[:, 1]] + nx[q[:, 0], q[:, 1]], ny[p[:, 0], p[:, 1]] + ny[q[:, 0], q[:, 1]]], 1)
+    g /= np.linalg.norm(g, axis=1, keepdims=True) + 1e-12
+    # g points towards black; the normal from a into b points towards b's colour.
+    b_black = labels[q[:, 0], q[:, 1]] == BLACK
+    normal = np.where(b_black[:, None], g, -g).astype(np.float32)
+    ribbon = np.zeros(ids.shape, np.uint8)
+    ribbon[p[:, 0], p[:, 1]] = 1
+    ribbon[q[:, 0], q[:, 1]] = 1
+    _, comp = cv2.connectedComponents(ribbon, connectivity=8)
+    quadrant = ((np.arctan2(normal[:, 1], normal[:, 0]) + np.pi) / (np.pi / 2)).astype(np.int64) % 4
+    pair = ia.astype(np.int64) * (int(ib.max(initial=0)) + 1) + ib
+    key = comp[p[:, 0], p[:, 1]].astype(np.int64) * 4 + quadrant
+    if cell_px > 0:
+        cols = int(ids.shape[1] // cell_px) + 1
+        key = key * ((int(ids.shape[0] // cell_px) + 1) * cols) + (p[:, 0] // cell_px).astype(np.int64) * cols \
+            + (p[:, 1] // cell_px).astype(np.int64)
+    key = key * (int(pair.max(initial=0)) + 1) + pair
+    uniq, segment = np.unique(key, return_inverse=True)
+    first = np.zeros(len(uniq), np.int64)
+    first[segment[::-1]] = np.arange(len(segment))[::-1]
+    seg_map = np.full(ids.shape, -1, np.int32)
+    seg_map[p[:, 0], p[:, 1]] = segment
+    seg_map[q[:, 0], q[:, 1]] = segment
+    return Boundary(p, q, ia, ib, normal, segment.astype(np.int64), ia[first], ib[first], seg_map)
+
+
+@dataclass
+class Samples:
+    """Thickness samples at boundary points, one row per sampled pair of a :class:`Boundary`.
+
+    ``segment``: the boundary piece; ``point`` (x, y) px; ``normal`` unit (x, y) from a into b;
+    ``h_a``, ``h_b``: thickness (px) of a and b along the normal; ``cens_a``/``cens_b``: the
+    march left the object (the thickness is a lower bound); ``far_a``/``far_b``: the boundary
+    piece reached on the far side of a (resp. b), −1 when none.
+    """
+
+    segment: np.ndarray
     a: np.ndarray
     b: np.ndarray
     point: np.ndarray
@@ -114,34 +177,35 @@ class Samples:
     h_b: np.ndarray
     cens_a: np.ndarray
     cens_b: np.ndarray
-    next_a: np.ndarray
-    next_b: np.ndarray
+    far_a: np.ndarray
+    far_b: np.ndarray
 
     def __len__(self) -> int:
         return len(self.a)
 
 
-def pick_per_edge(a: np.ndarray, b: np.ndarray, limit: int, seed: int = 0) -> np.ndarray:
-    """Indices of at most ``limit`` random pairs per region pair (a, b)."""
+def pick_per_group(group: np.ndarray, limit: int, seed: int = 0) -> np.ndarray:
+    """Indices of at most ``limit`` random rows per value of ``group``."""
     rng = np.random.default_rng(seed)
-    key = a.astype(np.int64) * (int(b.max(initial=0)) + 1) + b
-    order = np.lexsort((rng.random(len(key)), key))
-    sorted_key = key[order]
+    order = np.lexsort((rng.random(len(group)), group))
+    sorted_key = group[order]
     starts = np.r_[0, np.nonzero(np.diff(sorted_key))[0] + 1]
-    rank = np.arange(len(key)) - np.repeat(starts, np.diff(np.r_[starts, len(key)]))
+    rank = np.arange(len(group)) - np.repeat(starts, np.diff(np.r_[starts, len(group)]))
     return np.sort(order[rank < limit])
 
 
 def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.ndarray,
-          max_len: float, step: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+          max_len: float, step: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Walk from ``start`` (n×2 (x, y)) along ``direction`` while inside ``region`` (n,).
 
-    Returns (length px, censored bool, region reached). Length is to the midpoint of the
-    last step; censored when the walk met unused pixels, the image edge or ``max_len``.
+    Returns (length px, censored bool, region reached, pixel reached (n×2 (y, x))). Length is
+    to the middle of the last step; censored when the walk met unused pixels, the image
+    edge or ``max_len``.
     """
     n = len(start)
     length = np.full(n, np.nan, np.float32)
     reached = np.zeros(n, np.int32)
+    where = np.zeros((n, 2), np.int64)
     alive = np.arange(n)
     h, w = ids.shape
     t = step
@@ -155,34 +219,33 @@ def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.
         done = value != region[alive]
         length[alive[done]] = t - step / 2
         reached[alive[done]] = value[done]
+        where[alive[done]] = np.stack([yi[done], xi[done]], 1)
         alive = alive[~done]
         t += step
-    censored = (reached == 0)
+    censored = reached == 0
     length[np.isnan(length)] = max_len
-    return length, censored, reached
+    return length, censored, reached, where
 
 
-def thickness_samples(ids: np.ndarray, labels: np.ndarray, sigma: float, max_len: float,
-                      per_edge: int = 48, seed: int = 0) -> Samples:
-    """Boundary points between adjacent regions with the thickness of both regions there.
-
-    ``sigma`` (px) smooths the normal field; ``max_len`` (px) caps the marches; at most
-    ``per_edge`` points are kept per region pair.
-    """
-    p, q = boundary_pairs(ids)
-    ia, ib = ids[p[:, 0], p[:, 1]], ids[q[:, 0], q[:, 1]]
-    swap = ia > ib
-    p[swap], q[swap] = q[swap].copy(), p[swap].copy()
-    ia, ib = np.minimum(ia, ib), np.maximum(ia, ib)
-    keep = pick_per_edge(ia, ib, per_edge, seed)
-    p, q, ia, ib = p[keep], q[keep], ia[keep], ib[keep]
-    nx, ny = normal_field(labels, sigma)
-    g = np.stack([nx[p[:, 0], p[:, 1]] + nx[q[:, 0], q[:, 1]], ny[p[:, 0], p[:, 1]] + ny[q[:, 0], q[:, 1]]], 1)
-    g /= np.linalg.norm(g, axis=1, keepdims=True) + 1e-12
-    # g points towards black; the normal from a into b points towards b's colour.
-    b_black = labels[q[:, 0], q[:, 1]] == BLACK
-    normal = np.where(b_black[:, None], g, -g).astype(np.float32)
+def thickness_samples(ids: np.ndarray, bnd: Boundary, max_len: float, per_segment: int = 32,
+                      seed: int = 0) -> Samples:
+    """Thickness of both regions at up to ``per_segment`` points of each boundary piece,
+    measured by marching along the normal (at most ``max_len`` px)."""
+    keep = pick_per_group(bnd.segment, per_segment, seed)
+    p, q, ia, ib = bnd.p[keep], bnd.q[keep], bnd.a[keep], bnd.b[keep]
+    normal = bnd.normal[keep]
+    seg = bnd.segment[keep]
     point = ((p + q)[:, ::-1] / 2.0).astype(np.float32)
-    h_b, cens_b, next_b = march(ids, point, normal, ib, max_len)
-    h_a, cens_a, next_a = march(ids, point, -normal, ia, max_len)
-    return Samples(ia, ib, point, normal, h_a, h_b, cens_a, cens_b, next_a, next_b)
+    h_b, cens_b, next_b, at_b = march(ids, point, normal, ib, max_len)
+    h_a, cens_a, next_a, at_a = march(ids, point, -normal, ia, max_len)
+
+    def far(region, nxt, at, censored):
+        piece = np.where(censored, -1, bnd.seg_map[at[:, 0], at[:, 1]])
+        ok = piece >= 0
+        pa, pb = bnd.seg_a[np.maximum(piece, 0)], bnd.seg_b[np.maximum(piece, 0)]
+        match = ok & (((pa == region) & (pb == nxt)) | ((pb == region) & (pa == nxt)))
+        return np.where(match, piece, -1)
+
+    far_b = far(ib, next_b, at_b, cens_b)
+    far_a = far(ia, next_a, at_a, cens_a)
+    return Samples(seg, ia, ib, point, normal, h_a, h_b, cens_a, cens_b, far_a, far_b)

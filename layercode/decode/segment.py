@@ -16,29 +16,48 @@ import numpy as np
 UNUSED, BLACK, WHITE = 0, 1, 2
 
 
-def to_lab(rgb: np.ndarray) -> np.ndarray:
-    """RGB uint8 → Lab float32 (L in 0–100, a*, b* roughly −128…127)."""
-    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
-    lab[..., 0] *= 100.0 / 255.0
-    lab[..., 1:] -= 128.0
-    return lab
+def lightness(rgb: np.ndarray) -> np.ndarray:
+    """Lightness 0–100 (float32) from RGB uint8 (the luma of ITU-R BT.601)."""
+    return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float32) * np.float32(100.0 / 255.0)
 
 
-def foreground_mask(rgb: np.ndarray, alpha: np.ndarray | None = None, erode_px: int = 1) -> np.ndarray:
+@dataclass(frozen=True)
+class Background:
+    """The background of a photo without alpha: its colour (RGB) and the colour distance
+    (max over channels, grey levels) above which a pixel is the object."""
+
+    colour: tuple[float, float, float]
+    threshold: float
+
+
+def estimate_background(rgb: np.ndarray) -> Background:
+    """The median colour of the image border and an Otsu threshold (≥ 12 levels) on the
+    distance to it."""
+    border = np.concatenate([rgb[0], rgb[-1], rgb[:, 0], rgb[:, -1]]).astype(np.int16)
+    colour = np.median(border, axis=0)
+    dist = _distance(rgb, colour)
+    otsu, _ = cv2.threshold(dist, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    return Background(tuple(float(c) for c in colour), max(12.0, 0.5 * float(otsu)))
+
+
+def _distance(rgb: np.ndarray, colour) -> np.ndarray:
+    ref = np.asarray(colour, np.float32).round().astype(np.int16)
+    return np.abs(rgb.astype(np.int16) - ref).max(axis=2).astype(np.uint8)
+
+
+def foreground_mask(rgb: np.ndarray, alpha: np.ndarray | None = None, erode_px: int = 1,
+                    background: Background | None = None) -> np.ndarray:
     """Pixels of the object (bool H×W).
 
-    With ``alpha``: alpha > 0.5. Without: pixels that differ from the background colour (the
-    median of the image border) by more than an Otsu threshold (at least 12 grey levels).
+    With ``alpha``: alpha > 0.5. Without: pixels farther than the threshold from the
+    background colour (``background``, estimated from the image border when None).
     ``erode_px`` trims the silhouette, where colours mix with the background.
     """
     if alpha is not None:
         mask = alpha > 0.5
     else:
-        border = np.concatenate([rgb[0], rgb[-1], rgb[:, 0], rgb[:, -1]]).astype(np.int16)
-        background = np.median(border, axis=0)
-        dist = np.abs(rgb.astype(np.int16) - background.astype(np.int16)).max(axis=2).astype(np.uint8)
-        otsu, _ = cv2.threshold(dist, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-        mask = dist > max(12.0, 0.5 * otsu)
+        background = background or estimate_background(rgb)
+        mask = _distance(rgb, background.colour) > background.threshold
         mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0
     if erode_px > 0 and mask.any():
         kernel = np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8)
@@ -50,7 +69,7 @@ def reject_highlights_shadows(lightness: np.ndarray, mask: np.ndarray,
                               shadow: float = 0.4, highlight: float = 1.6) -> np.ndarray:
     """``mask`` without shadows and highlights (bool H×W).
 
-    ``lightness`` is Lab L (0–100). Shadows are darker than ``shadow`` × the median lightness
+    ``lightness`` is 0–100. Shadows are darker than ``shadow`` × the median lightness
     of the object, highlights brighter than ``highlight`` × the median (or L > 97).
     """
     if not mask.any():
@@ -72,7 +91,7 @@ class ColourModel:
     means: np.ndarray
 
 
-def fit_two_gaussians(x: np.ndarray, iterations: int = 40, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def fit_two_gaussians(x: np.ndarray, iterations: int = 30, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """EM for a 2-component full-covariance Gaussian mixture on samples ``x`` (n×k).
 
     Returns (weights (2,), means (2×k), covariances (2×k×k)).
@@ -109,7 +128,7 @@ def fit_two_gaussians(x: np.ndarray, iterations: int = 40, seed: int = 0) -> tup
     return weights, means, covs
 
 
-def fit_colour_model(features: np.ndarray, lightness: np.ndarray, max_samples: int = 20000,
+def fit_colour_model(features: np.ndarray, lightness: np.ndarray, max_samples: int = 4000,
                      seed: int = 0) -> ColourModel | None:
     """Fit the two colour clusters on a sample of object pixels.
 
@@ -136,20 +155,22 @@ def fit_colour_model(features: np.ndarray, lightness: np.ndarray, max_samples: i
     return ColourModel(w=w, c=c, d=d, means=means)
 
 
-def colour_features(rgb: np.ndarray, lab: np.ndarray, grey: bool, shading_px: float) -> np.ndarray:
+def colour_features(rgb: np.ndarray, light: np.ndarray, grey: bool, shading_px: float) -> np.ndarray:
     """Per-pixel features for clustering (H×W×k float32).
 
-    Colour photos: the chromaticities r = R/(R+G+B) and b = B/(R+G+B), which shading (a
-    common factor on R, G, B) leaves unchanged. Grey photos: lightness minus its local mean
-    over ``shading_px`` (slow shading removed).
+    Every photo: lightness minus its local mean over ``shading_px`` (slow shading removed;
+    it carries the sharp detail where JPEG subsamples the chroma). Colour photos also: the
+    chromaticities r = R/(R+G+B) and b = B/(R+G+B), which shading (a common factor on R, G,
+    B) leaves unchanged.
     """
-    if not grey:
-        f = rgb.astype(np.float32)
-        total = f.sum(axis=2) + 3.0
-        return np.stack([f[..., 0] / total, f[..., 2] / total], axis=2) * 100.0
     size = int(max(3, round(shading_px)) | 1)
-    local = cv2.blur(lab[..., 0], (size, size))
-    return (lab[..., 0] - local)[..., None]
+    detail = light - cv2.blur(light, (size, size))
+    if grey:
+        return detail[..., None]
+    f = rgb.astype(np.float32)
+    total = cv2.transform(f, np.ones((1, 3), np.float32)) + np.float32(3.0)
+    scale = np.float32(100.0) / total
+    return np.dstack([f[..., 0] * scale, f[..., 2] * scale, detail])
 
 
 def label_colours(features: np.ndarray, model: ColourModel, mask: np.ndarray, smooth: int = 3) -> np.ndarray:
@@ -158,8 +179,8 @@ def label_colours(features: np.ndarray, model: ColourModel, mask: np.ndarray, sm
     A ``smooth``×``smooth`` median filter on the binary decision removes speckle.
     """
     h, w = mask.shape
-    flat = features.reshape(-1, features.shape[-1]).astype(np.float32)
-    score = (flat @ model.w.astype(np.float32) + np.float32(model.c)).reshape(h, w)
+    score = cv2.transform(features.astype(np.float32), model.w.astype(np.float32)[None, :]).reshape(h, w)
+    score += np.float32(model.c)
     white = (score > 0).astype(np.uint8)
     if smooth >= 3:
         white = cv2.medianBlur(white * 255, smooth) > 127

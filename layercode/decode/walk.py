@@ -26,22 +26,57 @@ INVALID, END = -1, 2
 
 @dataclass
 class Graph:
-    """Adjacency of usable edges: ``nbrs[node]`` = list of (neighbour, log ratio, vx, vy)
-    for the directed step node → neighbour."""
+    """The decoding graph over *directed boundary crossings*.
 
-    nbrs: dict[int, list[tuple[int, float, float, float]]]
+    Crossing ``d = 2·piece + side`` steps over boundary piece ``piece`` from region X into
+    region Y (side 0: from the piece's region a into b; side 1: from b into a). ``links[d]``
+    are the crossings reached by marching on across Y along the normal (so a walk can never
+    turn back); ``s[d]`` is the log thickness ratio log h_Y − log h_X there (NaN when not
+    measured), ``s_end[d]`` the same with Y's censored thickness as a lower bound (for end
+    markers cut by the silhouette), ``s_start[d]`` with X's as a lower bound (start markers);
+    ``v[d]`` the mean normal; ``x[d]``/``y[d]`` the regions.
+    """
+
+    links: dict[int, list[int]]
+    s: np.ndarray
+    ly: np.ndarray
+    s_end: np.ndarray
+    s_start: np.ndarray
+    v: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
 
 
-def build_graph(edges: Edges, min_samples: int = 2) -> Graph:
-    """Directed adjacency from the edge table; edges without ``min_samples`` uncensored
-    samples cannot be read and are left out."""
-    nbrs: dict[int, list] = defaultdict(list)
-    usable = np.isfinite(edges.r) & (edges.n >= min_samples)
-    for a, b, r, (vx, vy) in zip(edges.a[usable].tolist(), edges.b[usable].tolist(), edges.r[usable].tolist(),
-                                 edges.v[usable].tolist()):
-        nbrs[a].append((b, r, vx, vy))
-        nbrs[b].append((a, -r, -vx, -vy))
-    return Graph(dict(nbrs))
+def build_graph(edges: Edges, samples, min_share: float = 0.2, min_count: int = 2) -> Graph:
+    """Crossings and their links from the per-piece table and the marches of ``samples``
+    (a link needs ``min_count`` marches and ``min_share`` of the piece's samples)."""
+    m = len(edges)
+    s = np.empty(2 * m)
+    s[0::2], s[1::2] = edges.r, -edges.r
+    ly = np.empty(2 * m)
+    ly[0::2], ly[1::2] = edges.log_hb, edges.log_ha
+    s_end = np.empty(2 * m)
+    s_end[0::2], s_end[1::2] = edges.b_thicker, edges.a_thicker
+    s_start = np.empty(2 * m)
+    s_start[0::2], s_start[1::2] = -edges.a_thicker, -edges.b_thicker
+    v = np.empty((2 * m, 2))
+    v[0::2], v[1::2] = edges.v, -edges.v
+    x = np.empty(2 * m, np.int64)
+    y = np.empty(2 * m, np.int64)
+    x[0::2], x[1::2] = edges.a, edges.b
+    y[0::2], y[1::2] = edges.b, edges.a
+    links: dict[int, list[int]] = defaultdict(list)
+    for side, far, region in ((0, samples.far_b, samples.b), (1, samples.far_a, samples.a)):
+        ok = far >= 0
+        src = 2 * samples.segment[ok] + side
+        dst_piece = far[ok]
+        dst = 2 * dst_piece + (edges.a[dst_piece] != region[ok]).astype(np.int64)
+        pair, count = np.unique(src * (2 * m) + dst, return_counts=True)
+        src_u, dst_u = pair // (2 * m), pair % (2 * m)
+        need = np.maximum(min_count, min_share * edges.length[src_u // 2])
+        for a, b in zip(src_u[count >= need].tolist(), dst_u[count >= need].tolist()):
+            links[a].append(b)
+    return Graph(dict(links), s, ly, s_end, s_start, v, x, y)
 
 
 @dataclass(frozen=True)
@@ -62,14 +97,16 @@ class StepRule:
         """(bit or END or INVALID, next state) for a step with log ratio ``s``."""
         mu, lam = self.log_m, self.log_n
         if state == 0:
-            if s < -mu / 2:
+            if s < -1.5 * mu:
                 return INVALID, 0
+            if s < -mu / 2:  # thinner than h: the state was wrong; read a bit 1 and resync
+                return 1, 0
             if s < mu / 2:
                 return 0, 0
             if s < (mu + lam) / 2:
                 return 1, 1
             return END, 0
-        if s < -1.5 * mu:
+        if s < -2.5 * mu:
             return INVALID, 1
         if s < -mu / 2:
             return 1, 0
@@ -80,10 +117,10 @@ class StepRule:
 
 @dataclass
 class Path:
-    """One decoding path: region ids (both markers included) and the pair bits read between
-    the markers (printed or reversed order)."""
+    """One decoding path: the crossings taken (first from the start marker, last into the end
+    marker) and the pair bits read between the markers (printed or reversed order)."""
 
-    nodes: tuple[int, ...]
+    crossings: tuple[int, ...]
     pair_bits: str
 
     @property
@@ -91,50 +128,76 @@ class Path:
         return codec.frame_from_pair_bits(self.pair_bits)
 
 
-def paths_from(graph: Graph, start: int, rule: StepRule, delta: float = 0.35,
-               max_pairs: int = 130, budget: list[int] | None = None) -> Iterator[Path]:
-    """Depth-first paths from marker ``start`` (lazily; most aligned neighbour first).
+def start_crossings(graph: Graph, rule: "StepRule") -> list[tuple[int, int]]:
+    """(crossing, state) pairs leaving a marker: X thicker than Y by more than the marker
+    threshold (Y is then a thin layer h). Most reliable first."""
+    thr = -(rule.log_m + rule.log_n) / 2
+    ok = np.nonzero(np.isfinite(graph.s_start) & (graph.s_start < thr))[0]
+    ok = ok[np.argsort(np.abs(graph.s_start[ok] + rule.log_n))]
+    return [(int(d), 0) for d in ok.tolist() if int(d) in graph.links]
 
-    ``budget`` is a one-element list of remaining node expansions shared by all walks.
+
+def paths_from(graph: Graph, start: int, state: int, rule: "StepRule", delta: float = 0.35,
+               max_pairs: int = 130, budget: list[int] | None = None) -> Iterator[Path]:
+    """Depth-first paths from the start crossing ``start`` (lazily; best aligned first).
+
+    ``budget`` is a one-element list of remaining expansions shared by all walks.
     """
-    for first, s1, vx, vy in graph.nbrs.get(start, ()):
-        state = rule.start(s1)
-        if state is None:
-            continue
-        # stack entries: (node, state, v_in, nodes so far, bits so far)
-        stack = [(first, state, (vx, vy), (start, first), "")]
-        while stack:
-            if budget is not None:
-                if budget[0] <= 0:
-                    return
-                budget[0] -= 1
-            node, state, (ix, iy), nodes, bits = stack.pop()
-            children = []
-            for nxt, s, ox, oy in graph.nbrs.get(node, ()):
-                align = ix * ox + iy * oy
-                if align < delta or nxt in nodes:
-                    continue
-                bit, new_state = rule.step(state, s)
-                if bit == INVALID:
-                    continue
-                if bit == END:
-                    yield Path(nodes + (nxt,), bits)
-                    continue
-                if len(bits) + 1 > max_pairs:
-                    continue
-                children.append((align, (nxt, new_state, (ox, oy), nodes + (nxt,), bits + str(bit))))
-            children.sort(key=lambda c: c[0])
-            stack.extend(c[1] for c in children)
+    base = graph.ly[start] if np.isfinite(graph.ly[start]) else np.nan
+    stack = [(start, state, (start,), "", base)]
+    cut = (rule.log_m + rule.log_n) / 2
+    while stack:
+        if budget is not None:
+            if budget[0] <= 0:
+                return
+            budget[0] -= 1
+        d, state, taken, bits, base = stack.pop()
+        vx, vy = graph.v[d]
+        children = []
+        for e in graph.links.get(d, ()):
+            align = vx * graph.v[e, 0] + vy * graph.v[e, 1]
+            if align < delta or e in taken or (e ^ 1) in taken:
+                continue
+            s = graph.s[e]
+            if not np.isfinite(s):
+                end = graph.s_end[e]
+                if np.isfinite(end) and rule.step(state, float(end))[0] == END:
+                    yield Path(taken + (e,), bits)
+                continue
+            bit, new_state = rule.step(state, float(s))
+            # an end marker must also be thick against the path's baseline h
+            thick = np.isfinite(base) and graph.ly[e] - base >= cut
+            if bit == END and np.isfinite(base) and not thick:
+                bit, new_state = (0, state) if state == 1 else (1, 1)
+            if bit == INVALID:
+                continue
+            if bit == END:
+                yield Path(taken + (e,), bits)
+                continue
+            if len(bits) + 1 > max_pairs:
+                continue
+            nb = base
+            if new_state == 0 and np.isfinite(graph.ly[e]):
+                nb = graph.ly[e] if not np.isfinite(base) else 0.5 * (base + graph.ly[e])
+            children.append((align, (e, new_state, taken + (e,), bits + str(bit), nb)))
+        children.sort(key=lambda c: c[0])
+        stack.extend(c[1] for c in children)
 
 
 @dataclass
 class Vote:
     """Bitwise majority over the data strings of one length: ``bits``, per-bit
-    ``agreement`` (share of the majority), the supporting ``paths`` and ``count``."""
+    ``agreement`` (weighted share of the majority), ``count`` (paths), ``starts`` (distinct
+    start crossings: the independent evidence) and the ``paths``.
+
+    Each start crossing carries weight 1 shared by its paths, so one well-connected start
+    cannot outvote the others.
+    """
 
     bits: str
     agreement: list[float]
     count: int
+    starts: int
     paths: list[Path] = field(default_factory=list)
 
     @property
@@ -142,27 +205,34 @@ class Vote:
         return min(self.agreement) if self.agreement else 0.0
 
 
-def majority(strings: list[str]) -> tuple[str, list[float]]:
-    """Bitwise majority of equal-length strings (ties → 0) and each bit's agreement share."""
-    arr = np.array([[c == "1" for c in s] for s in strings], bool)
-    ones = arr.mean(0)
+def majority(strings: list[str], weights: list[float] | None = None) -> tuple[str, list[float]]:
+    """Weighted bitwise majority of equal-length strings (ties → 0) and each bit's share."""
+    arr = np.array([[c == "1" for c in s] for s in strings], float)
+    w = np.ones(len(strings)) if weights is None else np.asarray(weights, float)
+    ones = (w @ arr) / w.sum()
     bits = "".join("1" if f > 0.5 else "0" for f in ones)
     return bits, [float(max(f, 1 - f)) for f in ones]
 
 
-def collect_paths(graph: Graph, starts: list[int], rule: StepRule, accept: Callable[[int], bool],
-                  delta: float = 0.35, max_pairs: int = 130, min_paths: int = 64, agree: float = 0.8,
-                  max_paths: int = 2000, max_expansions: int = 40000) -> tuple[dict[int, list[Path]], int]:
-    """Walk from every start marker in turn (round robin) and group the framed paths by data
-    length (only lengths ``accept`` allows).
+def start_weights(paths: list[Path]) -> list[float]:
+    counts = Counter(p.crossings[0] for p in paths)
+    return [1.0 / counts[p.crossings[0]] for p in paths]
 
-    Early termination: once ``min_paths`` distinct paths of one length are in and every bit
-    agrees at ``agree`` or more, stop. Returns (paths by length, paths examined).
+
+def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, accept: Callable[[int], bool],
+                  delta: float = 0.35, max_pairs: int = 130, min_paths: int = 64, agree: float = 0.8,
+                  min_starts: int = 3, max_paths: int = 2000,
+                  max_expansions: int = 40000) -> tuple[dict[int, list[Path]], int]:
+    """Walk from every start crossing in turn (round robin) and group the framed paths by
+    data length (only lengths ``accept`` allows).
+
+    Early termination: once ``min_paths`` paths of one length from ``min_starts`` distinct
+    starts are in and every bit agrees at ``agree`` or more, stop. Returns (paths by length,
+    paths examined).
     """
     budget = [max_expansions]
-    walks = [paths_from(graph, s, rule, delta, max_pairs, budget) for s in starts]
+    walks = [paths_from(graph, d, st, rule, delta, max_pairs, budget) for d, st in starts]
     groups: dict[int, list[Path]] = defaultdict(list)
-    seen: set[tuple[int, ...]] = set()
     examined = 0
     next_check = min_paths
     while walks and examined < max_paths:
@@ -173,29 +243,26 @@ def collect_paths(graph: Graph, starts: list[int], rule: StepRule, accept: Calla
                 continue
             alive.append(walk)
             examined += 1
-            key = min(path.nodes, path.nodes[::-1])
-            if key in seen:
-                continue
-            seen.add(key)
             data = path.data_bits
             if data is None or not accept(len(data)):
                 continue
             group = groups[len(data)]
             group.append(path)
             if len(group) >= next_check:
-                _, agreement = majority([p.data_bits for p in group])
-                if min(agreement) >= agree:
-                    return dict(groups), examined
+                if len({p.crossings[0] for p in group}) >= min_starts:
+                    _, agreement = majority([p.data_bits for p in group], start_weights(group))
+                    if min(agreement) >= agree:
+                        return dict(groups), examined
                 next_check *= 2
         walks = alive
     return dict(groups), examined
 
 
 def vote(paths: list[Path]) -> Vote:
-    """Bitwise majority vote over paths that all give the same data length."""
+    """Start-weighted bitwise majority vote over paths that all give the same data length."""
     strings = [p.data_bits for p in paths]
-    bits, agreement = majority(strings)
-    return Vote(bits, agreement, len(paths), list(paths))
+    bits, agreement = majority(strings, start_weights(paths))
+    return Vote(bits, agreement, len(paths), len({p.crossings[0] for p in paths}), list(paths))
 
 
 def length_counts(groups: dict[int, list[Path]]) -> Counter:

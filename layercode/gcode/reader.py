@@ -23,7 +23,7 @@ PRUSA_FLAVORS = ("marlin", "marlin2", "marlinlegacy", "reprap", "reprapfirmware"
                  "smoothie", "teacup", "sprinter")
 PRUSA_KEYS = ("gcode_flavor", "filament_diameter", "use_relative_e_distances", "use_volumetric_e",
               "use_firmware_retraction", "layer_height", "first_layer_height")
-MAX_PREAMBLE_LINES = 200_000
+MAX_PREAMBLE_CHARS = 64 << 20
 
 
 @dataclass
@@ -69,50 +69,110 @@ class Layer:
         return st
 
 
-def _ensure_newline(lines: Iterable[str]) -> Iterator[str]:
+def _line_blocks(lines: Iterable[str], size: int = 1 << 20) -> Iterator[str]:
+    """Group lines (newlines added where missing) into blocks that end at a line end."""
+    group, total = [], 0
     for line in lines:
-        yield line if line.endswith("\n") else line + "\n"
+        if not line.endswith("\n"):
+            line += "\n"
+        group.append(line)
+        total += len(line)
+        if total >= size:
+            yield "".join(group)
+            group, total = [], 0
+    if group:
+        yield "".join(group)
+
+
+def _chunk_blocks(chunks: Iterable[str]) -> Iterator[str]:
+    for chunk in chunks:
+        if chunk:
+            yield chunk if chunk.endswith("\n") else chunk + "\n"
+
+
+MARKERS = {"cura": ";LAYER:", "prusa": ";LAYER_CHANGE"}
 
 
 class GcodeStream:
-    """Reads a G-code line stream lazily. ``preamble`` and ``info`` are ready on construction;
-    ``layers()`` yields each ``Layer``; ``epilogue`` is filled when the layers are exhausted."""
+    """Reads G-code lazily from text blocks that each end at a line end. ``preamble`` and ``info``
+    are ready on construction; ``layers()`` yields each ``Layer``; ``epilogue`` is filled when the
+    layers are exhausted. Use ``read_layers``, ``read_chunks`` or ``open_gcode`` to make one."""
 
-    def __init__(self, lines: Iterable[str], name: str = "G-code", timing: bool = False):
+    def __init__(self, blocks: Iterable[str], name: str = "G-code", timing: bool = False, on_close=None):
         self.name = name
         self.timing = timing
-        self._it = iter(lines)
+        self._chunks = self._split(iter(blocks))
+        self._on_close = on_close
         self.state = State()
         self.learned = Learned()
         self.info = SliceInfo()
         self.preamble: list = []
         self.epilogue: list = []
         self.layer_total = 0
-        self._pending = None
         self._started = False
         self._read_preamble()
 
+    # --- splitting text into chunks -------------------------------------------------------------
+    def _split(self, blocks: Iterator[str]) -> Iterator[str]:
+        """The preamble's text, then one text per layer (starting with its marker)."""
+        pending = []
+        marker = None
+        seen = 0
+        for block in blocks:
+            start = 0
+            if marker is None:
+                best = None
+                for style, m in MARKERS.items():
+                    pos = 0 if block.startswith(m) else block.find("\n" + m) + 1
+                    if (pos > 0 or block.startswith(m)) and (best is None or pos < best[0]):
+                        best = (pos, style)
+                if best is None:
+                    pending.append(block)
+                    seen += len(block)
+                    if seen > MAX_PREAMBLE_CHARS:
+                        break
+                    continue
+                start, style = best
+                self.info.style = style
+                marker = MARKERS[style]
+                pending.append(block[:start])
+                yield "".join(pending)
+                pending = []
+            elif block.startswith(marker):
+                yield "".join(pending)
+                pending = []
+            needle = "\n" + marker
+            pos = block.find(needle, start)
+            while pos >= 0:
+                pending.append(block[start: pos + 1])
+                yield "".join(pending)
+                pending = []
+                start = pos + 1
+                pos = block.find(needle, start)
+            pending.append(block[start:])
+        yield "".join(pending)
+
+    def close(self) -> None:
+        if self._on_close is not None:
+            self._on_close()
+            self._on_close = None
+
     # --- preamble -----------------------------------------------------------------------------
     def _read_preamble(self) -> None:
-        for n, line in enumerate(self._it):
-            if line.startswith(";LAYER:"):
-                self.info.style = "cura"
-                self._pending = line
-                break
-            if line.startswith(";LAYER_CHANGE"):
-                self.info.style = "prusa"
-                self._pending = line
-                break
-            self.preamble.append(line)
-            if n > MAX_PREAMBLE_LINES:
-                break
-        if self._pending is None:
+        text = next(self._chunks, "")
+        self.preamble = text.splitlines(True)
+        if not self.info.style:
+            self.close()
             raise LayerCodeError(
                 f"{self.name} has no layer markers (;LAYER:n or ;LAYER_CHANGE)",
                 "give G-code written by Cura/CuraEngine or PrusaSlicer (layer comments on)",
             )
         advance(self.preamble, self.state, self.learned)
-        self._parse_header()
+        try:
+            self._parse_header()
+        except LayerCodeError:
+            self.close()
+            raise
 
     def _parse_header(self) -> None:
         info = self.info
@@ -181,23 +241,28 @@ class GcodeStream:
         if self._started:
             raise RuntimeError("a GcodeStream's layers can be read once")
         self._started = True
-        marker = ";LAYER:" if self.info.style == "cura" else ";LAYER_CHANGE"
-        chunk = [self._pending]
-        index = 0
-        for line in self._it:
-            if line.startswith(marker):
-                yield self._make_layer(chunk, index)
-                index += 1
-                chunk = [line]
-            else:
-                chunk.append(line)
-        last, self.epilogue = self._split_last(chunk)
-        layer = self._make_layer(last, index)
-        advance(self.epilogue, self.state)
-        self._parse_footer()
-        self.layer_total = index + 1
-        self._check_complete(layer)
-        yield layer
+        try:
+            index = 0
+            previous = None
+            for text in self._chunks:
+                if previous is not None:
+                    yield self._make_layer(previous.splitlines(True), index)
+                    index += 1
+                previous = text
+            chunk = previous.splitlines(True) if previous else []
+            if not chunk:
+                raise LayerCodeError(f"{self.name} holds no layers")
+            if not chunk[-1].endswith("\n"):
+                chunk[-1] += "\n"
+            last, self.epilogue = self._split_last(chunk)
+            layer = self._make_layer(last, index)
+            advance(self.epilogue, self.state)
+            self._parse_footer()
+            self.layer_total = index + 1
+            self._check_complete(layer)
+            yield layer
+        finally:
+            self.close()
 
     def _split_last(self, chunk: list):
         if self.info.style == "cura":
@@ -233,7 +298,12 @@ def _float(text: str):
 
 def read_layers(lines: Iterable[str], name: str = "G-code", timing: bool = False) -> GcodeStream:
     """A ``GcodeStream`` over any iterable of lines (newlines added where missing)."""
-    return GcodeStream(_ensure_newline(lines), name=name, timing=timing)
+    return GcodeStream(_line_blocks(lines), name=name, timing=timing)
+
+
+def read_chunks(chunks: Iterable[str], name: str = "G-code", timing: bool = False) -> GcodeStream:
+    """A ``GcodeStream`` over Cura-style chunks (strings of whole lines, e.g. ``gcode_dict``)."""
+    return GcodeStream(_chunk_blocks(chunks), name=name, timing=timing)
 
 
 def lines_of_chunks(chunks: Iterable[str]) -> Iterator[str]:
@@ -261,19 +331,18 @@ def check_gcode_file(path) -> None:
         )
 
 
-class _FileLines:
-    def __init__(self, path):
-        self.path = path
-        self.handle = open(path, encoding="utf-8", errors="replace", newline=None, buffering=1 << 20)
-
-    def __iter__(self):
-        try:
-            yield from self.handle
-        finally:
-            self.handle.close()
+def _file_blocks(handle, size: int = 1 << 20) -> Iterator[str]:
+    while True:
+        block = handle.read(size)
+        if not block:
+            return
+        if not block.endswith("\n"):
+            block += handle.readline()
+        yield block
 
 
 def open_gcode(path, timing: bool = False) -> GcodeStream:
     """A ``GcodeStream`` reading the file at ``path`` (closed when the layers are exhausted)."""
     check_gcode_file(path)
-    return GcodeStream(_FileLines(path), name=os.fspath(path), timing=timing)
+    handle = open(path, encoding="utf-8", errors="replace", newline=None)
+    return GcodeStream(_file_blocks(handle), name=os.fspath(path), timing=timing, on_close=handle.close)

@@ -30,6 +30,7 @@ MAX_LINE_BYTES = 96
 CANCEL_SEQUENCE = ("M104 S0", "M140 S0", "M107", "G91", "G1 Z5 F600", "G90", "M84")
 _FATAL_WORDS = ("halted", "kill", "stopped", "thermal runaway", "mintemp", "maxtemp", "heating failed")
 _RESEND = re.compile(r"^(?:resend|rs)\s*[: ]\s*N?(\d+)", re.IGNORECASE)
+_STOPPED_HINT = "the printer stopped; fix the cause and restart the print"
 _OWN_NUMBER = re.compile(r"^N\d+\s*")
 _UNKNOWN = re.compile(r'^echo:\s*unknown command:\s*"(.*)"', re.IGNORECASE)
 
@@ -163,6 +164,9 @@ class MarlinStreamer:
         self.next_number = 1
         self._buffer = b""
         self._stale = 0
+        self._history: dict[int, str] = {}  # line number -> command, for resends
+        self._oldest = 1
+        self._highest_sent = 0
 
     # low level
     def _readline(self, deadline: float) -> str | None:
@@ -181,7 +185,8 @@ class MarlinStreamer:
         try:
             self.port.write(data)
         except OSError as exc:
-            raise MarlinError(f"writing to the printer failed: {exc}", "check the USB cable and that the printer is on") from exc
+            raise MarlinError(f"writing to the printer failed: {exc}",
+                              "check the USB cable and that the printer is on") from exc
 
     def _drain(self) -> None:
         """Handle whatever the printer sent while nothing was waiting (e.g. paused)."""
@@ -191,7 +196,7 @@ class MarlinStreamer:
                 return
             response = parse_response(line)
             if response.kind in ("fatal", "start"):
-                raise MarlinError(f"printer reports: {response.text}", "the printer stopped; fix the cause and restart the print")
+                raise MarlinError(f"printer reports: {response.text}", _STOPPED_HINT)
             if response.kind == "action" and self.control is not None:
                 self.control.printer_action(response.text)
 
@@ -213,7 +218,9 @@ class MarlinStreamer:
                     rejected = True
                 elif response.kind == "ok":
                     if not rejected:
-                        self.next_number = 1
+                        self.next_number = self._oldest = 1
+                        self._history.clear()
+                        self._highest_sent = 0
                         return
                     break
         raise MarlinError(
@@ -240,43 +247,60 @@ class MarlinStreamer:
 
     def _run(self, commands: list[str], result: StreamResult, allow_control: bool) -> None:
         base = self.next_number  # line number of commands[0]
-        done = 0                 # commands accepted so far
-        silences = 0
-        while done < len(commands):
+        end = base + len(commands)
+        for offset, command in enumerate(commands):
+            self._history[base + offset] = command
+        current = base           # the line to send next
+        silences = refusals = 0
+        while current < end:
             if allow_control and self.control is not None:
-                action = self.control.checkpoint(self._drain)
-                if action == "cancel":
+                if self.control.checkpoint(self._drain) == "cancel":
                     result.cancelled = True
                     break
-            self._write(format_line(base + done, commands[done]))
+            command = self._history[current]
+            self._write(format_line(current, command))
+            self._highest_sent = max(self._highest_sent, current)
             result.sent += 1
-            outcome = self._await_answer(base + done, commands[done], result)
+            outcome = self._await_answer(current, command, result)
             if outcome is None:
                 self._stale = 0
                 silences += 1
                 result.timeouts += 1
-                self.log(f"no answer for line {base + done} in {self.timeout:g} s, sending it again")
+                self.log(f"no answer for line {current} in {self.timeout:g} s, sending it again")
                 if silences >= self.max_timeouts:
                     raise MarlinError(
-                        f"the printer stopped answering (line {base + done}, {silences} timeouts in a row)",
+                        f"the printer stopped answering (line {current}, {silences} timeouts in a row)",
                         "check the connection; the print may have stopped",
                     )
                 continue
-            accepted_up_to = outcome  # highest line number Marlin has accepted
+            accepted = min(outcome, self._highest_sent)  # Marlin accepts only what it was sent
             # Copies sent after a timeout may have arrived too; Marlin refuses each
             # one as a duplicate, and those refusals come in while the next line waits.
-            self._stale = silences if accepted_up_to >= base + done else 0
+            self._stale = silences if accepted >= current else 0
             silences = 0
-            if accepted_up_to >= base + done:
-                done = min(len(commands), accepted_up_to - base + 1)
-                result.acked = done
-                if self.on_progress:
-                    self.on_progress(done, len(commands))
+            advanced = accepted >= current
+            if advanced:
+                refusals = 0
+                self._forget_before(accepted - 64)
             else:
                 result.resends += 1
-                done = max(0, accepted_up_to + 1 - base)
-                result.acked = done
-        self.next_number = base + done
+                refusals += 1
+                if refusals > 25 or accepted + 1 not in self._history:
+                    raise MarlinError(
+                        f"the printer keeps refusing line {accepted + 1}"
+                        + (f" ({result.errors[-1]})" if result.errors else ""),
+                        "check the baud rate and cable; restart the printer and the print",
+                    )
+            current = accepted + 1
+            result.acked = max(0, min(len(commands), current - base))
+            if advanced and self.on_progress:
+                self.on_progress(result.acked, len(commands))
+        self.next_number = current
+
+    def _forget_before(self, number: int) -> None:
+        while self._oldest < number:
+            self._history.pop(self._oldest, None)
+            self._oldest += 1
 
     def _await_answer(self, number: int, command: str, result: StreamResult) -> int | None:
         """Wait for the ``ok`` that answers one line. Returns the highest accepted line
@@ -316,9 +340,10 @@ class MarlinStreamer:
                 result.errors.append(response.text)
                 self.log(response.text)
             elif response.kind == "fatal":
-                raise MarlinError(f"printer reports: {response.text}", "the printer stopped; fix the cause and restart the print")
+                raise MarlinError(f"printer reports: {response.text}", _STOPPED_HINT)
             elif response.kind == "start":
-                raise MarlinError("the printer restarted during the print", "check the power supply and USB cable; restart the print")
+                raise MarlinError("the printer restarted during the print",
+                                  "check the power supply and USB cable; restart the print")
             elif response.kind == "action" and self.control is not None:
                 self.control.printer_action(response.text)
 

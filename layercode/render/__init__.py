@@ -5,7 +5,7 @@ Main entry points: ``render_plan(mesh, plan, view, size, ...)`` → RGBA uint8;
 See docs/rendering.md.
 """
 
-from layercode.render.camera import Camera, frame_camera, pixel_rays, project, view_vectors
+from layercode.render.camera import Camera, frame_camera, pixel_rays, project, sphere_views, view_vectors
 from layercode.render.photo import (
     DEFAULT_COLORS,
     GREY_BLUE,
@@ -23,5 +23,5 @@ from layercode.render.shade import Lighting, parse_color
 __all__ = [
     "Camera", "DEFAULT_COLORS", "GREY_BLUE", "Lighting", "PINK_RED", "RenderResult", "check_plan_fits",
     "frame_camera", "parse_color", "pixel_rays", "plan_bands", "project", "render", "render_photo",
-    "render_plan", "render_plan_result", "view_vectors",
+    "render_plan", "render_plan_result", "sphere_views", "view_vectors",
 ]

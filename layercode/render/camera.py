@@ -98,3 +98,16 @@ def project(camera: Camera, points) -> np.ndarray:
     cols = cx + camera.focal_px * (rel @ camera.right) / depth
     rows = cy - camera.focal_px * (rel @ camera.up) / depth
     return np.stack([cols, rows], axis=-1)
+
+
+def sphere_views(count: int = 30, max_abs_elevation: float = 75.0) -> list[tuple[float, float]]:
+    """``count`` (azimuth, elevation) views spread evenly over the sphere (a Fibonacci lattice),
+    skipping the caps within 90 − ``max_abs_elevation`` degrees of the print axis, as the paper
+    drops the views looking along the print direction."""
+    golden = np.pi * (3.0 - np.sqrt(5.0))
+    limit = np.sin(np.radians(max_abs_elevation))
+    views = []
+    for i in range(count):
+        z = limit * (1 - 2 * (i + 0.5) / count)
+        views.append((float(np.degrees(i * golden) % 360.0), float(np.degrees(np.arcsin(z)))))
+    return views

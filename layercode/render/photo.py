@@ -8,6 +8,7 @@ shade (Blinn-Phong + shadow rays), then optional blur and sensor noise.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +20,8 @@ from layercode.render.post import finish_image
 from layercode.render.shade import Lighting, blinn_phong, light_vector, parse_color, srgb_to_linear
 from layercode.render.trace import tracer_for
 
-CHUNK = 1 << 20
+CHUNK = 1 << 18
+THREADS = max(1, min(4, os.cpu_count() or 1))
 INSIDE_MM = 1e-3
 
 # sRGB colours close to the LayerCode authors' renders (shared/data/paper/renders).
@@ -60,49 +62,58 @@ class _Scene:
         self.lighting = lighting
         self.light = light_vector(lighting, camera)
         self.offset = 2e-5 * self.tracer.scale + 1e-4
+        self.eye_local = (camera.position - self.tracer.origin).astype(np.float32)
+        self.low_local = self.low - self.tracer.origin[self.axis]
 
     def shade(self, cols, rows):
         """Per ray: linear RGB (N×3), band (N, -1 = miss), lit (N), depth (N), normal (N×3)."""
         count = len(cols)
-        rgb = np.zeros((count, 3), np.float32)
-        band = np.full(count, -1, np.int16)
-        lit = np.zeros(count, bool)
-        depth = np.zeros(count, np.float32)
-        normal_out = np.zeros((count, 3), np.float32)
-        for start in range(0, count, CHUNK):
-            part = slice(start, min(start + CHUNK, count))
-            dirs = pixel_rays(self.camera, cols[part], rows[part])
-            hits = self.tracer.first_hits(self.camera.position, dirs)
-            rows_hit = np.flatnonzero(hits.face >= 0)
-            if not len(rows_hit):
-                continue
-            d = dirs[rows_hit]
-            t = hits.distance[rows_hit]
-            points = self.camera.position.astype(np.float32) + t[:, None] * d
-            outward = self.tracer.face_normals[hits.face[rows_hit]]
-            face_normal = outward
-            flip = np.where(np.einsum("ij,ij->i", face_normal, d) > 0, -1.0, 1.0).astype(np.float32)[:, None]
-            face_normal = face_normal * flip
-            normal = self.tracer.shading_normals(hits, rows_hit) * flip
-            normal = np.where(np.einsum("ij,ij->i", normal, d)[:, None] > 0, face_normal, normal)
-            # look the colour up just inside the material: a top face at a band edge belongs to
-            # the band below it, a bottom face to the band above (as printed)
-            height = points[:, self.axis] - self.low - INSIDE_MM * outward[:, self.axis]
-            index = np.clip(np.searchsorted(self.edges, height, side="right") - 1, 0, len(self.albedo) - 1)
-            visible = np.ones(len(rows_hit), bool)
-            if self.lighting.shadows:
-                facing = np.flatnonzero(face_normal @ self.light > 0)
-                shadow_origins = points[facing] + self.offset * face_normal[facing]
-                shadow_dirs = np.broadcast_to(self.light, shadow_origins.shape)
-                visible[facing] = ~self.tracer.occluded(shadow_origins, shadow_dirs)
-                visible[face_normal @ self.light <= 0] = False
-            target = rows_hit + start
-            rgb[target] = blinn_phong(self.albedo[index], normal, d, visible, self.light, self.lighting)
-            band[target] = index
-            lit[target] = visible
-            depth[target] = t
-            normal_out[target] = normal
-        return rgb, band, lit, depth, normal_out
+        out = (np.zeros((count, 3), np.float32), np.full(count, -1, np.int16), np.zeros(count, bool),
+               np.zeros(count, np.float32), np.zeros((count, 3), np.float32))
+        parts = [slice(start, min(start + CHUNK, count)) for start in range(0, count, CHUNK)]
+        if len(parts) > 1 and THREADS > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(THREADS) as pool:
+                list(pool.map(lambda part: self._shade_part(cols, rows, part, out), parts))
+        else:
+            for part in parts:
+                self._shade_part(cols, rows, part, out)
+        return out
+
+    def _shade_part(self, cols, rows, part, out):
+        rgb, band, lit, depth, normal_out = out
+        dirs = pixel_rays(self.camera, cols[part], rows[part])
+        hits = self.tracer.first_hits(self.camera.position, dirs)
+        rows_hit = np.flatnonzero(hits.face >= 0)
+        if not len(rows_hit):
+            return
+        d = dirs[rows_hit]
+        t = hits.distance[rows_hit]
+        points = self.eye_local + t[:, None] * d  # relative to the mesh centre: float32 stays exact
+        outward = self.tracer.face_normals[hits.face[rows_hit]]
+        flip = np.where(np.einsum("ij,ij->i", outward, d) > 0, -1.0, 1.0).astype(np.float32)[:, None]
+        face_normal = outward * flip
+        normal = self.tracer.shading_normals(hits, rows_hit) * flip
+        normal = np.where(np.einsum("ij,ij->i", normal, d)[:, None] > 0, face_normal, normal)
+        # look the colour up just inside the material: a top face at a band edge belongs to
+        # the band below it, a bottom face to the band above (as printed)
+        height = points[:, self.axis] - self.low_local - INSIDE_MM * outward[:, self.axis]
+        index = np.clip(np.searchsorted(self.edges, height, side="right") - 1, 0, len(self.albedo) - 1)
+        visible = np.ones(len(rows_hit), bool)
+        if self.lighting.shadows:
+            # faces turned away from the light are dark through n·l already; no ray from them
+            # (it would hit its own face and put a faceted edge on smooth terminators)
+            facing = np.flatnonzero(face_normal @ self.light > 0)
+            shadow_origins = points[facing] + self.offset * face_normal[facing] + self.tracer.origin
+            shadow_dirs = np.broadcast_to(self.light, shadow_origins.shape)
+            visible[facing] = ~self.tracer.occluded(shadow_origins, shadow_dirs)
+        target = rows_hit + part.start
+        rgb[target] = blinn_phong(self.albedo[index], normal, d, visible, self.light, self.lighting)
+        band[target] = index
+        lit[target] = visible
+        depth[target] = t
+        normal_out[target] = normal
 
 
 def _edge_pixels(band, lit, depth, normal, focal_px) -> np.ndarray:
@@ -147,7 +158,8 @@ def render(mesh, edges_mm, band_colors, axis: str = "z", view: tuple[float, floa
     None = transparent, else a colour. ``antialias``: n for n×n jittered rays at edge pixels
     (1 = off). ``smooth_angle_deg``: normals are smoothed across edges flatter than this (0 = flat
     faces). ``noise``: Gaussian sensor noise, standard deviation in 8-bit levels; ``blur``:
-    Gaussian blur sigma in px; both seeded by ``seed``.
+    Gaussian blur sigma in px; both seeded by ``seed``. ``camera``: use this camera (its size
+    wins over ``size``; ``view``, ``fov_deg`` and ``fill`` are then ignored).
     """
     width, height = _size(size)
     edges = np.asarray(edges_mm, float)
@@ -161,6 +173,7 @@ def render(mesh, edges_mm, band_colors, axis: str = "z", view: tuple[float, floa
     lighting = lighting or Lighting()
     if camera is None:
         camera = frame_camera(np.asarray(mesh.vertices), axis, view, (width, height), fov_deg, fill)
+    width, height = camera.width, camera.height
     scene = _Scene(mesh, edges, band_colors, axis, camera, lighting, smooth_angle_deg)
     rows, cols = np.mgrid[0:height, 0:width]
     rgb, band, lit, depth, normal = scene.shade(cols.ravel() + 0.5, rows.ravel() + 0.5)

@@ -248,8 +248,9 @@ bool TrayPlanner::PlanUnJam(const LayerMoves& m, int platformMicrons,
         AddZ(b, lift);
         SetRotation(b, _swap.rotJerk, _swap.rpm);
         b.push_back(Cmd(MC_ROT_ACTION_REG, MC_HOME, FULL_TURN));
-        // the home flag marks tray 0: turn back to tray 1 before lowering
-        AddRotation(b, HALF_TURN);
+        // the home flag marks tray 0: turn back the way the homing came,
+        // to tray 1, before lowering
+        AddRotation(b, -HALF_TURN);
         AddZ(b, -lift);
     }
     else

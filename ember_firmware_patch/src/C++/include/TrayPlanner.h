@@ -132,7 +132,7 @@ public:
     // home flag would bring tray 0 back).
     Batch PlanApproach(const LayerMoves& m, bool homeOnApproach) const;
     // Jam recovery as upstream on tray 0; on tray 1 the platform is lifted,
-    // the rotation homed, turned back to tray 1 and lowered before the
+    // the rotation homed, turned back 180 degrees to tray 1 and lowered before the
     // separation rotation.  platformMicrons: platform height above the PDMS.
     bool PlanUnJam(const LayerMoves& m, int platformMicrons,
                    bool withInterrupt, Batch* out, std::string* error) const;

@@ -1,0 +1,94 @@
+"""Decoder benchmark on the paper authors' images: ``python -m layercode.bench_decode``.
+
+For renders/successful, renders/failed and jpeg (all 1,500 unless ``--limit``), prints the
+images read correctly, misread (a tag reported, wrong code), refused (no tag reported), and
+the median and 95th-percentile decode seconds per image (file reading excluded). The truth
+is the file name ``<code>_<view>``: the code in decimal, 24 bits, most significant bit first;
+images are decoded with ``--raw --bits 24`` (``--no-hint`` lets the decoder find the length).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "paper"
+SETS = {"successful": ("renders/successful", "*.png"), "failed": ("renders/failed", "*.png"),
+        "jpeg": ("jpeg", "*.jpg")}
+
+
+def truth_of(path: Path) -> int:
+    return int(path.stem.split("_")[0])
+
+
+def run_set(files: list[Path], hint: bool, verbose: bool) -> dict:
+    import numpy as np
+
+    from layercode.decode import decode_file
+
+    correct = misread = refused = 0
+    seconds = []
+    for f in files:
+        result = decode_file(f, bits=24 if hint else None, check="none")
+        seconds.append(result.seconds)
+        expected = truth_of(f)
+        if not result.found:
+            refused += 1
+            verdict = "refused"
+        elif result.id == expected:
+            correct += 1
+            verdict = "ok"
+        else:
+            misread += 1
+            verdict = f"MISREAD {result.id}"
+        if verbose:
+            print(f"  {f.name}: {verdict} conf {result.confidence:.2f} {result.seconds:.3f} s {result.reason}",
+                  flush=True)
+    s = np.array(seconds) if seconds else np.zeros(1)
+    return {"images": len(files), "correct": correct, "misread": misread, "refused": refused,
+            "median_s": float(np.median(s)), "p95_s": float(np.percentile(s, 95))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m layercode.bench_decode", description=__doc__.split("\n")[0])
+    parser.add_argument("--sets", default="successful,failed,jpeg", help="comma list of: successful, failed, jpeg")
+    parser.add_argument("--limit", type=int, default=None, help="at most this many images per set (first by name)")
+    parser.add_argument("--data", type=Path, default=DATA, help="the paper data folder")
+    parser.add_argument("--no-hint", action="store_true", help="do not tell the decoder the length (24 bits)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object per set")
+    parser.add_argument("-v", "--verbose", action="store_true", help="one line per image")
+    args = parser.parse_args(argv)
+    if not args.data.is_dir():
+        print(f"error: the paper data folder {args.data} is absent", file=sys.stderr)
+        return 2
+    total = {"images": 0, "correct": 0, "misread": 0, "refused": 0}
+    started = time.perf_counter()
+    for name in args.sets.split(","):
+        if name not in SETS:
+            print(f"error: unknown set {name!r}; use {', '.join(SETS)}", file=sys.stderr)
+            return 2
+        folder, pattern = SETS[name]
+        files = sorted((args.data / folder).glob(pattern))[: args.limit]
+        stats = run_set(files, not args.no_hint, args.verbose)
+        for k in total:
+            total[k] += stats[k]
+        if args.json:
+            print(json.dumps({"set": name, **stats}))
+        else:
+            print(f"{name:>10}: {stats['images']:5d} images  correct {stats['correct']:5d}  "
+                  f"misread {stats['misread']:4d}  refused {stats['refused']:5d}  "
+                  f"median {stats['median_s']:.3f} s  p95 {stats['p95_s']:.3f} s", flush=True)
+    n = max(total["images"], 1)
+    summary = (f"{'all':>10}: {total['images']:5d} images  correct {total['correct']:5d} "
+               f"({100 * total['correct'] / n:.1f} %)  misread {total['misread']} "
+               f"({100 * total['misread'] / n:.2f} %)  refused {total['refused']}  "
+               f"[{time.perf_counter() - started:.0f} s wall]")
+    print(json.dumps({"set": "all", **total}) if args.json else summary)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,157 @@
+"""Throughput and memory of the G-code engine on a large generated G-code.
+
+``python -m layercode.bench_gcode [--mb 200] [--keep DIR]``: slices a 40 mm cylinder with the real
+CuraEngine at 0.1 mm and 0.3 mm, repeats its layers with rising Z until the fine file is at least
+``--mb`` megabytes (the coarse file follows the same part), plans a tag over the whole height and
+times reading, verify, splice and merge. Peak memory is the process's maximum resident set size
+(``resource.getrusage``), printed before and after each stage: it must stay flat.
+The files are written to a temporary folder and removed afterwards.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _layers(path: Path):
+    """(preamble, [layer chunks as line lists], epilogue) of a small real slice."""
+    text = path.read_text()
+    lines = text.splitlines(True)
+    starts = [i for i, line in enumerate(lines) if line.startswith(";LAYER:")]
+    last_time = max(i for i, line in enumerate(lines) if line.startswith(";TIME_ELAPSED:"))
+    chunks = [lines[a:b] for a, b in zip(starts, starts[1:] + [last_time + 1])]
+    return lines[: starts[0]], chunks, lines[last_time + 1:]
+
+
+def _z_shift(line: str, dz: float) -> str:
+    words = line.rstrip("\n").split(" ")
+    for i, w in enumerate(words):
+        if w.startswith("Z"):
+            words[i] = f"Z{float(w[1:]) + dz:.3f}".rstrip("0").rstrip(".")
+    return " ".join(words) + "\n"
+
+
+def generate(source: Path, target: Path, height: float, h: float, first: float) -> int:
+    """Write a tall G-code from ``source``: its first layer, then a middle layer repeated with
+    rising Z up to ``height`` (E re-based with one G92 per layer), then its end. Returns layers."""
+    preamble, chunks, epilogue = _layers(source)
+    template = chunks[len(chunks) // 2]
+    t_z = first + (len(chunks) // 2) * h
+    t_e = None
+    for line in chunks[len(chunks) // 2 - 1]:
+        if line.startswith("G1") and " E" in line:
+            t_e = float(line.split(" E")[1].split()[0])
+    count = 1 + int(round((height - first) / h))
+    z_lines = [i for i, line in enumerate(template) if " Z" in line]
+    times = [float(c[-1][14:]) for c in chunks if c[-1].startswith(";TIME_ELAPSED:")]
+    layer_seconds = (times[len(chunks) // 2] - times[len(chunks) // 2 - 1]) if len(times) == len(chunks) else 0.0
+    written = 0
+    with open(target, "w", newline="\n", buffering=1 << 20) as out:
+        for line in preamble:
+            out.write(f";LAYER_COUNT:{count}\n" if line.startswith(";LAYER_COUNT:") else line)
+        out.writelines(chunks[0])
+        elapsed = times[0] if times else 0.0
+        for n in range(1, count):
+            z = first + n * h
+            body = list(template)
+            body[0] = f";LAYER:{n}\n"
+            for i in z_lines:
+                body[i] = _z_shift(template[i], z - t_z)
+            if n + 1 == count:  # no Z move above the top
+                body = [line for line in body if " Z" not in line]
+            elapsed += layer_seconds
+            if body[-1].startswith(";TIME_ELAPSED:"):
+                body[-1] = f";TIME_ELAPSED:{elapsed:.6f}\n"
+            if t_e is not None:
+                body.insert(1, f"G92 E{t_e:.5f}\n")
+            text = "".join(body)
+            out.write(text)
+            written += len(text)
+        out.writelines(epilogue)
+    return count
+
+
+def stage(name: str, fn, megabytes: float):
+    before = peak_mb()
+    started = time.perf_counter()
+    result = fn()
+    seconds = time.perf_counter() - started
+    print(f"{name:<34} {megabytes:8.1f} MB in {seconds:6.2f} s = {megabytes / seconds:6.1f} MB/s   "
+          f"peak RSS {before:6.1f} → {peak_mb():6.1f} MB")
+    return result
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m layercode.bench_gcode", description=__doc__.split("\n")[0])
+    parser.add_argument("--mb", type=float, default=200.0, help="size of the fine G-code (default 200 MB)")
+    parser.add_argument("--keep", metavar="DIR", help="keep the generated files in DIR")
+    args = parser.parse_args(argv)
+
+    import trimesh
+
+    from layercode.gcode import merge_file, open_gcode, splice_files, verify_file
+    from layercode.payload import PayloadFormat
+    from layercode.plan import Printing, make_plan
+    from layercode.slicers import slice_mesh
+
+    tmp = Path(args.keep or tempfile.mkdtemp(prefix="layercode-bench-gcode-"))
+    tmp.mkdir(parents=True, exist_ok=True)
+    try:
+        part = trimesh.creation.cylinder(radius=20.0, height=40.0, sections=128)
+        settings = {"machine_gcode_flavor": "RepRap (Marlin/Sprinter)", "infill_sparse_density": 20,
+                    "adhesion_type": "skirt", "machine_width": 200, "machine_depth": 200, "machine_height": 10000}
+        fine_small, coarse_small = tmp / "fine-small.gcode", tmp / "coarse-small.gcode"
+        slice_mesh(part, fine_small, layer_height=0.1, first_layer=0.3, machine="fdmprinter", settings=settings)
+        slice_mesh(part, coarse_small, layer_height=0.3, first_layer=0.3, machine="fdmprinter", settings=settings)
+        per_layer = fine_small.stat().st_size / sum(1 for line in open(fine_small) if line.startswith(";LAYER:"))
+        height = round((args.mb * 1e6 / per_layer) * 0.1 / 0.3 + 1) * 0.3 + 0.3
+        fine, coarse = tmp / "fine.gcode", tmp / "coarse.gcode"
+        started = time.perf_counter()
+        n_fine = generate(fine_small, fine, height, 0.1, 0.3)
+        n_coarse = generate(coarse_small, coarse, height, 0.3, 0.3)
+        fine_mb, coarse_mb = fine.stat().st_size / 1e6, coarse.stat().st_size / 1e6
+        print(f"generated {fine_mb:.1f} MB fine ({n_fine} layers) + {coarse_mb:.1f} MB coarse ({n_coarse} layers), "
+              f"a {height:.1f} mm part, in {time.perf_counter() - started:.1f} s")
+        plan = make_plan(height, 0xBEEF, PayloadFormat(bits=16, check="crc8"), copies=3,
+                         printing=Printing(0.1, 3, 0.3))
+        print(f"plan: {len(plan.layers)} coding layers, h = {plan.h_mm:.4g} mm, {plan.copies} copies; "
+              f"python {sys.version.split()[0]}, {os.cpu_count()} cores")
+
+        def read():
+            stream = open_gcode(fine)
+            return sum(1 for _ in stream.layers())
+
+        stage("read layers (fine)", read, fine_mb)
+        out = tmp / "spliced.gcode"
+        report = stage("splice (2 passes over both inputs)", lambda: splice_files(fine, coarse, plan, out),
+                       fine_mb + coarse_mb)
+        out_mb = out.stat().st_size / 1e6
+        print(f"  spliced: {out_mb:.1f} MB, {report.layers} layers, {report.switches} switches, "
+              f"time {report.seconds / 3600:.1f} h vs fine-only {report.fine_seconds / 3600:.1f} h")
+        result = stage("verify (spliced)", lambda: verify_file(out), out_mb)
+        print(f"  verify: found={result.found} id={result.id} check={result.check}")
+        merged = tmp / "merged.gcode"
+        stage("merge (2 passes over the fine input)", lambda: merge_file(fine, plan, merged), fine_mb)
+        result = verify_file(merged)
+        print(f"  merged verify: found={result.found} id={result.id}")
+        if not result.found:
+            return 1
+    finally:
+        if not args.keep:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,106 @@
+"""``layercode decode IMAGE...``: read LayerCode tags from photos.
+
+Exit status: 0 when every image held a tag, 1 when some held none (the decoder abstained),
+2 on an error (unreadable file, bad arguments).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from layercode.errors import LayerCodeError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("decode", help="read the LayerCode tag in photos",
+                       description="Decode LayerCode tags from photos (two-colour prints).")
+    p.add_argument("images", nargs="+", metavar="IMAGE", help="PNG/JPEG photos")
+    p.add_argument("--bits", type=int, default=None, metavar="B",
+                   help="ID bits if known (a hint); default: found between the markers")
+    p.add_argument("--check", choices=("none", "crc4", "crc8", "crc16"), default=None,
+                   help="CRC over the ID (default crc8, as the payload default)")
+    p.add_argument("--ecc", type=int, default=0, metavar="S", help="Reed–Solomon parity symbols (default 0)")
+    p.add_argument("--raw", action="store_true",
+                   help="ID bits only, no check bits (the paper authors' images: --raw --bits 24)")
+    p.add_argument("-M", type=float, default=None, help="bit-1 thickness ratio if known (default: estimated)")
+    p.add_argument("-N", type=float, default=None, help="marker thickness in units of h (default 4)")
+    p.add_argument("--json", action="store_true", help="one JSON object per image, one per line")
+    p.add_argument("--overlay", metavar="OUT.png",
+                   help="write a picture of the regions, paths and bits (one image only, or use {stem} "
+                        "in the name, e.g. out/{stem}_overlay.png)")
+    p.set_defaults(func=run)
+
+
+def _overlay_path(template: str, image: str, count: int) -> str:
+    from pathlib import Path
+
+    if "{stem}" in template:
+        return template.replace("{stem}", Path(image).stem)
+    if count > 1:
+        raise LayerCodeError("--overlay names one file but several images were given",
+                             "put {stem} in the name, e.g. --overlay out/{stem}_overlay.png")
+    return template
+
+
+def run(args: argparse.Namespace) -> int:
+    from layercode import codec
+    from layercode.atomic import check_not_input, write_bytes
+    from layercode.payload import PayloadFormat
+
+    if args.raw and (args.check not in (None, "none") or args.ecc):
+        raise LayerCodeError("--raw carries no check bits", "drop --check/--ecc, or drop --raw")
+    check = "none" if args.raw else (args.check or "crc8")
+    ecc = 0 if args.raw else args.ecc
+    if args.bits is not None:
+        PayloadFormat(bits=args.bits, check=check, ecc_symbols=ecc)  # validates
+    N = args.N if args.N is not None else codec.DEFAULT_N
+    if args.M is not None:
+        codec.check_parameters(args.M, N)
+    if args.overlay:
+        for image in args.images:
+            target = _overlay_path(args.overlay, image, len(args.images))
+            check_not_input(target, *args.images)
+
+    import cv2
+
+    from layercode.decode import decode_image, read_photo
+    from layercode.decode.overlay import draw_overlay
+
+    status = 0
+    for image in args.images:
+        try:
+            photo = read_photo(image)
+            result = decode_image(photo, bits=args.bits, check=check, ecc_symbols=ecc, M=args.M, N=N,
+                                  keep_detail=bool(args.overlay))
+        except LayerCodeError as exc:
+            if len(args.images) == 1:
+                raise
+            status = 2
+            if args.json:
+                print(json.dumps({"file": image, "found": False, "error": exc.message, "hint": exc.hint}))
+            else:
+                print(f"{image}: error: {exc.message}" + (f" (hint: {exc.hint})" if exc.hint else ""),
+                      file=sys.stderr)
+            continue
+        result.file = image
+        if not result.found and status == 0:
+            status = 1
+        if args.json:
+            out = result.to_dict()
+            out.pop("stages", None)
+            out["stages"] = result.stages
+            print(json.dumps(out), flush=True)
+        elif result.found:
+            print(f"{image}: id {result.id}  bits {result.bits}  check {result.check}  "
+                  f"confidence {result.confidence:.2f}  paths {result.paths}  {result.seconds:.3f} s")
+        else:
+            print(f"{image}: no tag found ({result.reason})  {result.seconds:.3f} s")
+        if args.overlay:
+            picture = draw_overlay(photo.rgb, result)
+            ok, data = cv2.imencode(".png", cv2.cvtColor(picture, cv2.COLOR_RGB2BGR))
+            if not ok:
+                raise LayerCodeError("could not encode the overlay image")
+            write_bytes(_overlay_path(args.overlay, image, len(args.images)), data.tobytes())
+    return status

@@ -1,0 +1,278 @@
+"""Shared machinery of splice and merge: an index pass over a slice, and the emitter (stdlib only).
+
+Both work in two streaming passes: the first (``index_slice``) records each layer's height,
+extrusion and duration and catches every error before anything is written; the second
+(``emit``) writes the chosen layers with switches between them. Only a few layers are in
+memory at any time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Iterator
+
+from layercode.errors import LayerCodeError
+from layercode.gcode.reader import GcodeStream, Layer, SliceInfo
+from layercode.gcode.state import Learned, advance, fmt
+from layercode.gcode.switch import SwitchSettings, switch_lines
+
+Z_TOL = 2e-3  # mm; CuraEngine writes Z to the µm
+
+
+@dataclass
+class SliceIndex:
+    """Per-layer figures of one slice (part-local heights are ``z - z_offset``)."""
+
+    name: str
+    info: SliceInfo
+    z: list = field(default_factory=list)            # print height of each layer, mm
+    numbers: list = field(default_factory=list)
+    extruded: list = field(default_factory=list)     # E units per layer
+    duration: list = field(default_factory=list)     # seconds per layer
+    time_before: list = field(default_factory=list)  # the source's elapsed time at the layer's start
+    start_code: list = field(default_factory=list)   # preamble commands (the machine's start G-code)
+    first_bbox: tuple | None = None                  # XY box of the first layer's extrusions
+    learned: Learned | None = None
+    absolute_e: bool = True
+    first_z_set_before_extrusion: list = field(default_factory=list)
+
+    @property
+    def layer_height(self) -> float | None:
+        """The most common layer thickness above the first layer."""
+        steps = {}
+        for a, b in zip(self.z, self.z[1:]):
+            key = round(b - a, 4)
+            steps[key] = steps.get(key, 0) + 1
+        return max(steps.items(), key=lambda kv: kv[1])[0] if steps else None
+
+
+def extrusion_bbox(layer: Layer) -> tuple | None:
+    st = layer.start.copy()
+    lo_x = lo_y = float("inf")
+    hi_x = hi_y = float("-inf")
+    for line in layer.lines[: layer.body_end]:
+        before = (st.x, st.y, st.e)
+        advance([line], st)
+        if st.e > before[2] and (st.x, st.y) != before[:2]:
+            lo_x, hi_x = min(lo_x, st.x), max(hi_x, st.x)
+            lo_y, hi_y = min(lo_y, st.y), max(hi_y, st.y)
+    return None if lo_x == float("inf") else (lo_x, lo_y, hi_x, hi_y)
+
+
+def index_slice(stream: GcodeStream) -> SliceIndex:
+    """First pass over a slice: refuses rafts, empty files and truncated files."""
+    stream.timing = stream.info.style != "cura"
+    idx = SliceIndex(stream.name, stream.info)
+    idx.start_code = [line.split(";")[0].strip() for line in stream.preamble
+                      if line[:1] in "GMT" and not line.startswith(("G92", "M10", "M14", "M19", "M82", "M83"))
+                      and " E" not in line]
+    idx.absolute_e = stream.state.absolute_e
+    previous_time = 0.0
+    for layer in stream.layers():
+        if layer.number < 0:
+            raise LayerCodeError(f"{stream.name} has a raft (layer {layer.number})",
+                                 "slice without a raft (adhesion type skirt, brim or none)")
+        if layer.index == 0:
+            idx.first_bbox = extrusion_bbox(layer)
+        idx.z.append(layer.z)
+        idx.numbers.append(layer.number)
+        idx.extruded.append(layer.extruded)
+        if layer.time_elapsed is not None:
+            idx.duration.append(max(0.0, layer.time_elapsed - previous_time))
+            idx.time_before.append(previous_time)
+            previous_time = layer.time_elapsed
+        else:
+            idx.duration.append(layer.move_time)
+            idx.time_before.append(previous_time)
+            previous_time += layer.move_time
+        idx.first_z_set_before_extrusion.append(
+            layer.first_z_set >= 0 and (layer.first_extrusion < 0 or layer.first_z_set < layer.first_extrusion))
+    if not idx.z:
+        raise LayerCodeError(f"{stream.name} holds no layers")
+    idx.learned = stream.learned
+    return idx
+
+
+def switch_settings(*indexes: SliceIndex) -> SwitchSettings:
+    firmware = any(i.learned.firmware_retraction for i in indexes)
+    main = indexes[0].learned
+    length = max(i.learned.retract_length for i in indexes)
+    return SwitchSettings(firmware=firmware, retract_length=length, retract_feed=main.retract_feed,
+                          prime_feed=main.prime_feed, travel_feed=main.travel_feed, z_feed=main.z_feed or 600.0)
+
+
+@dataclass
+class Item:
+    """One output layer: layer ``index`` of source ``source``; ``transform`` rebuilds it (merge)."""
+
+    source: str
+    index: int
+    transform: Callable | None = None
+    duration: float = 0.0
+
+
+def split_header(preamble: list) -> tuple[list, list]:
+    """Cura's chunk [0] (the comment header up to ';Generated with') and the start G-code."""
+    for i, line in enumerate(preamble[:60]):
+        if line.startswith(";Generated with"):
+            return preamble[: i + 1], preamble[i + 1:]
+    n = 0
+    while n < len(preamble) and preamble[n].startswith(";"):
+        n += 1
+    return preamble[:n], preamble[n:]
+
+
+@dataclass
+class Totals:
+    layers: int
+    seconds: float
+    extruded: float
+    max_z: float
+    volumetric: bool
+    notes: list = field(default_factory=list)   # extra ;LAYERCODE lines for the header
+
+
+def rewrite_header(lines: list, totals: Totals) -> list:
+    out = []
+    for line in lines:
+        if line.startswith(";TIME:"):
+            line = f";TIME:{int(round(totals.seconds))}\n"
+        elif line.startswith(";Filament used:") and not totals.volumetric:
+            line = f";Filament used: {totals.extruded / 1000.0:.5f}m\n"
+        elif line.startswith(";MATERIAL:") and totals.volumetric:
+            line = f";MATERIAL:{int(round(totals.extruded))}\n"
+        elif line.startswith(";MAXZ:"):
+            line = f";MAXZ:{fmt(totals.max_z, 3)}\n"
+        elif line.startswith(";LAYER_COUNT:"):
+            line = f";LAYER_COUNT:{totals.layers}\n"
+        out.append(line)
+        if line.startswith(";Generated with"):
+            out.extend(totals.notes)
+            totals.notes = []
+    return out
+
+
+def rewrite_footer(lines: list, totals: Totals, filament_area: float | None) -> list:
+    """PrusaSlicer's footer figures."""
+    out = []
+    for line in lines:
+        if line.startswith("; filament used [mm] =") and not totals.volumetric:
+            line = f"; filament used [mm] = {totals.extruded:.2f}\n"
+        elif line.startswith("; filament used [cm3] =") and filament_area:
+            volume = totals.extruded if totals.volumetric else totals.extruded * filament_area
+            line = f"; filament used [cm3] = {volume / 1000.0:.2f}\n"
+        elif line.startswith("; estimated printing time"):
+            label = line.split("=")[0].rstrip()
+            line = f"{label} = {_hms(totals.seconds)}\n"
+        elif line.startswith("; total layers count ="):
+            line = f"; total layers count = {totals.layers}\n"
+        out.append(line)
+    return out
+
+
+def _hms(seconds: float) -> str:
+    s = int(round(seconds))
+    d, s = divmod(s, 86400)
+    h, s = divmod(s, 3600)
+    m, s = divmod(s, 60)
+    parts = [f"{d}d"] if d else []
+    if d or h:
+        parts.append(f"{h}h")
+    if d or h or m:
+        parts.append(f"{m}m")
+    parts.append(f"{s}s")
+    return " ".join(parts)
+
+
+class _Cursor:
+    """Walks one source's layers forwards on demand."""
+
+    def __init__(self, stream: GcodeStream):
+        self.stream = stream
+        self._layers = stream.layers()
+        self.current: Layer | None = None
+
+    def get(self, index: int) -> Layer:
+        while self.current is None or self.current.index < index:
+            try:
+                self.current = next(self._layers)
+            except StopIteration:
+                raise LayerCodeError(f"{self.stream.name} changed while it was read (layer {index} is gone)") from None
+        if self.current.index != index:
+            raise LayerCodeError(f"internal error: layer {index} of {self.stream.name} requested twice")
+        return self.current
+
+    def finish(self) -> list:
+        for _ in self._layers:
+            pass
+        return self.stream.epilogue
+
+
+def emit(items: list, open_source: Callable[[str], GcodeStream], indexes: dict, totals: Totals,
+         settings: SwitchSettings, filament_area: float | None = None) -> Iterator[tuple]:
+    """Yield ``(kind, lines)`` blocks: ``header``, ``start``, one ``layer`` per item, ``end``."""
+    cursors = {}
+
+    def cursor(name):
+        if name not in cursors:
+            cursors[name] = _Cursor(open_source(name))
+        return cursors[name]
+
+    first = cursor(items[0].source)
+    header, start = split_header(first.stream.preamble)
+    yield "header", rewrite_header(header, totals)
+    yield "start", rewrite_header(start, totals)
+    cura = first.stream.info.style == "cura"
+    elapsed = 0.0
+
+    def fetch(item):
+        layer = cursor(item.source).get(item.index)
+        return item.transform(layer) if item.transform else layer
+
+    layer = fetch(items[0])
+    for n, item in enumerate(items):
+        nxt = items[n + 1] if n + 1 < len(items) else None
+        contiguous = (nxt is not None and nxt.source == item.source and nxt.index == item.index + 1
+                      and item.transform is None and nxt.transform is None)
+        base = indexes[item.source].time_before[item.index] if item.transform is None else None
+        out = []
+        marker = layer.lines[0]
+        out.append(f";LAYER:{n}\n" if marker.startswith(";LAYER:") else marker)
+        if nxt is None or contiguous:
+            body = layer.lines[1:]
+        else:
+            body = layer.lines[1: max(1, layer.body_end)]
+        for line in body:
+            if line.startswith(";TIME_ELAPSED:"):
+                try:
+                    value = float(line[14:])
+                except ValueError:
+                    continue
+                local = value - base if base is not None else item.duration + getattr(layer, "extra_seconds", 0.0)
+                line = f";TIME_ELAPSED:{elapsed + local:.6f}\n"
+            out.append(line)
+        elapsed += item.duration + getattr(layer, "extra_seconds", 0.0)
+        if nxt is not None and not contiguous:
+            a = layer.body_state()
+            next_layer = fetch(nxt)
+            b = next_layer.start
+            keep = b.z < a.z and indexes[nxt.source].first_z_set_before_extrusion[nxt.index]
+            if b.z < a.z - Z_TOL and not keep:
+                raise LayerCodeError(
+                    f"switching to layer {nxt.index} of {nxt.source} would lower Z from {a.z:.3f} to {b.z:.3f} mm")
+            lines, seconds = switch_lines(a, b, settings, keep_higher_z=keep)
+            out.extend(lines)
+            elapsed += seconds
+            if cura:
+                out.append(f";TIME_ELAPSED:{elapsed:.6f}\n")
+            yield "layer", out
+            layer = next_layer
+            continue
+        yield "layer", out
+        if nxt is not None:
+            layer = fetch(nxt)
+    epilogue = cursor(items[-1].source).finish()
+    for name, c in cursors.items():
+        if name != items[-1].source:
+            c.finish()
+    yield "end", rewrite_footer(epilogue, totals, filament_area)

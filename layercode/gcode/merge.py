@@ -1,0 +1,236 @@
+"""Coarse layers from a fine slice alone (standard library only).
+
+Where only the fine slice (h0) exists, every white coding layer is rebuilt from it: each coarse
+layer of h1 = k·h0 reuses the toolpath of the fine layer nearest its middle, printed at the
+coarse layer's top with k times the extrusion; the feedrate of an extrusion is lowered where
+the volumetric flow would pass ``max_flow`` (mm³/s). Retractions and primes are kept as they are.
+
+Where this differs from a true coarse slice: the outline is the fine layer's (sliced at that
+layer's height, not the coarse layer's middle), so slopes step in k-layer stairs; top/bottom skin
+and infill are the fine slice's choices for that layer (a coarse slice counts skin layers anew);
+the first fine layer above a white coding layer prints on a k× thicker layer below it exactly as
+a true coarse slice would; line widths are the fine slice's, with k× the height; and the slower
+capped moves lengthen the layer (the fine slice's layer time is kept otherwise).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable, Iterator
+
+from layercode.atomic import check_not_input
+from layercode.errors import LayerCodeError
+from layercode.gcode.engine import Z_TOL, Item, Totals, emit, index_slice, switch_settings
+from layercode.gcode.reader import Layer, open_gcode, read_chunks, read_layers
+from layercode.gcode.splice import (SpliceReport, _reiterable, _resolve_plan, _tops, check_heights,
+                                    write_blocks)
+from layercode.gcode.state import advance, fmt
+
+DEFAULT_MAX_FLOW = 12.0  # mm³/s, a common 0.4 mm hot end
+DEFAULT_FILAMENT_DIAMETER = 1.75
+
+
+def pick_fine_layers(fine_tops: list, plan, h0: float, k: int) -> list:
+    """Items for the output: fine layers in black coding layers; for each coarse layer of a white
+    coding layer an item ``(fine index, coarse top)`` with the fine layer nearest its middle."""
+    h1 = h0 * k
+    items = []
+    cur = 0.0
+    i = 0
+    n = len(fine_tops)
+    for ci, coding in enumerate(plan.layers):
+        last = ci == len(plan.layers) - 1
+        while i < n and fine_tops[i] <= cur + Z_TOL:
+            i += 1
+        if i >= n:
+            raise LayerCodeError(f"the fine slice ends at {fine_tops[-1]:.3f} mm, below the coding layer at "
+                                 f"{cur:.3f} mm", "the model is too short for this plan")
+        bottom = fine_tops[i - 1] if i > 0 else 0.0
+        if abs(bottom - cur) > Z_TOL:
+            raise LayerCodeError(f"the switch height {cur:.3f} mm is not a layer top of the fine slice")
+        if coding.color == "black":
+            while i < n and (last or fine_tops[i] <= coding.end + Z_TOL):
+                items.append(("fine", i, None))
+                cur = fine_tops[i]
+                i += 1
+            continue
+        end = fine_tops[-1] if last else coding.end
+        count = (end - cur) / h1
+        whole = round(count)
+        if not last and abs(count - whole) > 1e-3:
+            raise LayerCodeError(
+                f"the white coding layer {cur:.3f}–{coding.end:.3f} mm is not a whole number of coarse layers "
+                f"of {h1:g} mm", "make the plan with printing heights h0 and k (plan --h0/--k)")
+        for m in range(int(whole)):
+            top = cur + h1
+            middle = top - h1 / 2
+            best = None
+            while i < n and fine_tops[i] <= top + Z_TOL:
+                centre = fine_tops[i] - h0 / 2
+                if best is None or abs(centre - middle) < abs(fine_tops[best] - h0 / 2 - middle) - 1e-9:
+                    best = i
+                i += 1
+            if best is None:
+                raise LayerCodeError(f"no fine layer between {cur:.3f} and {top:.3f} mm")
+            items.append(("coarse", best, top))
+            cur = top
+    return items
+
+
+class _Thicken:
+    """Rebuild a fine layer as a coarse one: Z up by ``dz``, extrusion × k, flow capped."""
+
+    def __init__(self, dz: float, k: int, max_flow: float | None, area: float):
+        self.dz, self.k, self.max_flow, self.area = dz, k, max_flow, area
+        self.extra_seconds = 0.0
+
+    def __call__(self, layer: Layer) -> Layer:
+        self.extra_seconds = 0.0
+        st = layer.start.copy()
+        x, y, z, e_in, f_in = st.x, st.y, st.z, st.e, st.f
+        abs_e, abs_xyz = st.absolute_e, st.absolute_xyz
+        e_out = e_in
+        f_out = f_in
+        out = [layer.lines[0]]
+        for line in layer.lines[1: layer.body_end]:
+            if not line.startswith(("G0 ", "G1 ", "G92")):
+                if line.startswith(("M82", "M83", "G90", "G91")):
+                    abs_e = True if line.startswith("M82") else False if line.startswith("M83") else abs_e
+                    abs_xyz = True if line.startswith("G90") else False if line.startswith("G91") else abs_xyz
+                out.append(line)
+                continue
+            code_part, _, comment = line.partition(";")
+            words = code_part.split()
+            if words[0] == "G92":
+                for w in words[1:]:
+                    if w[0] == "E":
+                        e_in = e_out = float(w[1:])
+                out.append(line)
+                continue
+            nx, ny, nz, ev, fw = x, y, z, None, None
+            for w in words[1:]:
+                a, v = w[0], float(w[1:])
+                if a == "X":
+                    nx = v if abs_xyz else x + v
+                elif a == "Y":
+                    ny = v if abs_xyz else y + v
+                elif a == "Z":
+                    nz = v if abs_xyz else z + v
+                elif a == "E":
+                    ev = v
+                elif a == "F":
+                    fw = v
+            if fw is not None:
+                f_in = fw
+            de = None if ev is None else (ev - e_in if abs_e else ev)
+            if ev is not None:
+                e_in = ev if abs_e else e_in + ev
+            moving = nx != x or ny != y
+            feed = f_in
+            if de is not None:
+                de_out = de * self.k if (de > 0 and moving) else de
+                e_out += de_out
+                if de > 0 and moving and self.max_flow:
+                    length = math.sqrt((nx - x) ** 2 + (ny - y) ** 2 + (nz - z) ** 2)
+                    volume = de_out * self.area
+                    if length > 0 and f_in > 0 and volume * f_in / (60.0 * length) > self.max_flow:
+                        feed = self.max_flow * 60.0 * length / volume
+                        self.extra_seconds += length * 60.0 / feed - length * 60.0 / f_in
+            parts = [words[0]]
+            if feed != f_out:
+                parts.append(f"F{fmt(feed, 1)}")
+                f_out = feed
+            for w in words[1:]:
+                a = w[0]
+                if a == "F":
+                    continue
+                if a == "Z" and abs_xyz:
+                    parts.append(f"Z{fmt(float(w[1:]) + self.dz, 3)}")
+                elif a == "E":
+                    parts.append(f"E{fmt(e_out if abs_e else de_out)}")
+                else:
+                    parts.append(w)
+            out.append(" ".join(parts) + (" ;" + comment.rstrip("\n") if comment else "") + "\n")
+            x, y, z = nx, ny, nz
+        start = layer.start.copy()
+        if start.absolute_xyz:
+            start.z += self.dz
+        end = start.copy()
+        advance(out, end)
+        thick = Layer(layer.number, layer.index, layer.z + self.dz, out, start, end, len(out),
+                      layer.extruded * self.k, None, layer.move_time, -1, -1)
+        thick.extra_seconds = self.extra_seconds
+        return thick
+
+
+def merge_blocks(open_fine, plan, *, z_offset: float = 0.0, max_flow: float | None = DEFAULT_MAX_FLOW,
+                 filament_diameter: float | None = None):
+    """Pass 1 now; returns ``(report, blocks)`` like ``splice_blocks``."""
+    plan = _resolve_plan(plan)
+    fine = index_slice(open_fine())
+    h0 = fine.layer_height
+    if h0 is None:
+        raise LayerCodeError("a slice with a single layer cannot be merged", "slice a taller part")
+    p = plan.printing
+    if p is None:
+        raise LayerCodeError("the plan has no printing heights (h0, k)", "make the plan with --h0 and --k")
+    if abs(h0 - p.h0) > Z_TOL:
+        raise LayerCodeError(f"the plan's fine layer height is {p.h0:g} mm but the slice has {h0:g} mm",
+                             "slice at the plan's h0, or plan with this slice's layer height")
+    if abs(fine.z[0] - z_offset - p.first_layer) > Z_TOL:
+        raise LayerCodeError(f"the plan's first layer is {p.first_layer:g} mm but the slice's is "
+                             f"{fine.z[0] - z_offset:g} mm", "slice with the plan's first-layer height")
+    if max_flow is not None and max_flow <= 0:
+        raise LayerCodeError(f"--max-flow must be positive (got {max_flow})")
+    check_heights(fine, plan, z_offset, "fine slice", h0)
+    tops = _tops(fine, z_offset)
+    picks = pick_fine_layers(tops, plan, h0, p.k)
+    diameter = filament_diameter or fine.info.filament_diameter or DEFAULT_FILAMENT_DIAMETER
+    area = 1.0 if fine.info.volumetric else math.pi * diameter * diameter / 4.0
+    items = []
+    for kind, index, top in picks:
+        if kind == "fine":
+            items.append(Item("fine", index, None, fine.duration[index]))
+        else:
+            dz = top + z_offset - fine.z[index]
+            items.append(Item("fine", index, _Thicken(dz, p.k, max_flow, area), fine.duration[index]))
+    settings = switch_settings(fine)
+    switches = sum(1 for a, b in zip(items, items[1:]) if (a.transform is None) != (b.transform is None))
+    coarse = sum(1 for it in items if it.transform is not None)
+    extruded = sum(fine.extruded[it.index] * (p.k if it.transform else 1) for it in items)
+    last = items[-1]
+    max_z = fine.z[last.index] + (last.transform.dz if last.transform else 0.0)
+    fine_seconds = sum(fine.duration)
+    seconds = sum(it.duration for it in items)
+    report = SpliceReport(layers=len(items), fine_layers=len(items) - coarse, coarse_layers=coarse,
+                          switches=switches, seconds=seconds, fine_seconds=fine_seconds, extruded=extruded,
+                          max_z=max_z)
+    notes = [f";LAYERCODE:merge id={plan.payload.get('id')} fine_h={h0:g} k={p.k} layers={len(items)} "
+             f"max_flow={max_flow}\n", f";LAYERCODE_FINE_TIME:{fine_seconds:.1f}\n"]
+    totals = Totals(len(items), seconds, extruded, max_z, fine.info.volumetric, notes)
+    return report, emit(items, lambda name: open_fine(), {"fine": fine}, totals, settings,
+                        None if fine.info.volumetric else area)
+
+
+def merge_lines(lines: Iterable[str], plan, *, z_offset: float = 0.0, max_flow: float | None = DEFAULT_MAX_FLOW,
+                filament_diameter: float | None = None) -> Iterator[str]:
+    lines = _reiterable(lines)
+    _, blocks = merge_blocks(lambda: read_layers(lines, "the fine slice"), plan, z_offset=z_offset,
+                             max_flow=max_flow, filament_diameter=filament_diameter)
+    return (line for _, chunk in blocks for line in chunk)
+
+
+def merge_chunks(chunks: list, plan, *, z_offset: float = 0.0, max_flow: float | None = DEFAULT_MAX_FLOW,
+                 filament_diameter: float | None = None) -> list:
+    _, blocks = merge_blocks(lambda: read_chunks(chunks, "the fine slice"), plan,
+                             z_offset=z_offset, max_flow=max_flow, filament_diameter=filament_diameter)
+    return ["".join(chunk) for _, chunk in blocks]
+
+
+def merge_file(path, plan, output, *, z_offset: float = 0.0, max_flow: float | None = DEFAULT_MAX_FLOW,
+               filament_diameter: float | None = None) -> SpliceReport:
+    check_not_input(output, path)
+    report, blocks = merge_blocks(lambda: open_gcode(path), plan, z_offset=z_offset, max_flow=max_flow,
+                                  filament_diameter=filament_diameter)
+    write_blocks(output, blocks)
+    return report
