@@ -2,9 +2,9 @@
 
 Model (Euler–Bernoulli, unit-load method): each tray's half of the plate is a cantilever
 strip along the tray's axis, clamped at the hub (``clamp_radius``) and free at the rim.
-The strip is ``2 * notch_half_width`` wide, less the window and the two locating slots
-where they cut it; material outside that strip (the lobes) is ignored, which makes the
-estimate stiff-side conservative (it over-predicts deflection). Loads: the loaded tray's
+The strip is ``2 * notch_half_width`` wide (narrower where the rim cuts it), less the window
+and the two locating slots where they cut it; material outside that strip (the lobes) is
+ignored, so the estimate is conservative (it over-predicts deflection). Loads: the loaded tray's
 weight plus, on the working tray, ``process_force_n``, both as a point load at the window
 centre; the strip's own weight as a distributed load.
 

@@ -15,7 +15,7 @@ import numpy as np
 VERTICAL = 0.9999  # |cos| above which a direction counts as parallel to Z
 
 
-def mesh_of(shape, tolerance: float = 0.01, angular: float = 0.02):
+def mesh_of(shape, tolerance: float = 0.01, angular: float = 0.1):
     """Triangulate a CadQuery shape into a trimesh mesh (mm)."""
     import trimesh
 

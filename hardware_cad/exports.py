@@ -44,7 +44,7 @@ def export_assembly_step(assembly: cq.Assembly, path) -> Path:
     return _atomic_export(path, lambda tmp: assembly.export(tmp, exportType="STEP"))
 
 
-def export_stl(shape: cq.Shape, path, tolerance: float = 0.01, angular: float = 0.02) -> Path:
+def export_stl(shape: cq.Shape, path, tolerance: float = 0.01, angular: float = 0.05) -> Path:
     """Binary STL in millimetres; chord error at most ``tolerance`` mm and ``angular`` radians."""
     return _atomic_export(path, lambda tmp: cq.exporters.export(shape, tmp, exportType="STL", tolerance=tolerance,
                                                                 angularTolerance=angular))

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import cadquery as cq
 
 from hardware_cad.params import PlateParams, validate
+from layercode.errors import LayerCodeError
 
 
 @dataclass(frozen=True)
@@ -98,7 +99,8 @@ def operations(p: PlateParams) -> list[Operation]:
     return ops
 
 
-def _cutter(face: cq.Face, z0: float, z1: float) -> cq.Solid:
+def prism(face: cq.Face, z0: float, z1: float) -> cq.Solid:
+    """``face`` (in the XY plane) extruded from height ``z0`` to ``z1``."""
     return cq.Solid.extrudeLinear(face.translate(cq.Vector(0, 0, z0)), cq.Vector(0, 0, z1 - z0))
 
 
@@ -110,15 +112,14 @@ def make_plate(p: PlateParams) -> cq.Solid:
     cutters = []
     for op in ops:
         if op.kind == "outline":
-            body = _cutter(op.faces[0], 0.0, t)
+            body = prism(op.faces[0], 0.0, t)
             continue
         z0, z1 = (-1.0, t + 1.0) if op.kind in ("drill", "through") else (
             (t - op.depth, t + 1.0) if op.side == "top" else (-1.0, op.depth))
-        cutters.extend(_cutter(f, z0, z1) for f in op.faces)
+        cutters.extend(prism(f, z0, z1) for f in op.faces)
     result = body.cut(*cutters).clean()
     solids = result.Solids()
     if len(solids) != 1:
-        from layercode.errors import LayerCodeError
         raise LayerCodeError(f"the plate fell apart into {len(solids)} bodies",
                              "features cut the plate in two: check window, slot and notch sizes")
     return solids[0]

@@ -11,7 +11,7 @@ import math
 import cadquery as cq
 
 from hardware_cad.params import PlateParams, TrayParams
-from hardware_cad.plate import _cutter, local_to_xy, rounded_rect, slot
+from hardware_cad.plate import local_to_xy, prism, rounded_rect, slot
 
 
 def footprint_span(p: PlateParams, tp: TrayParams) -> tuple[float, float]:
@@ -37,14 +37,14 @@ def make_tray(p: PlateParams, tp: TrayParams, tray: int) -> cq.Solid:
     """Tray ``tray`` seated on the plate: body from the seat (z = thickness) up, tabs down into the slots."""
     t = p.thickness
     height = tp.base_thickness + tp.wall_height
-    body = _cutter(footprint(p, tp, tray), t, t + height)
-    cavity = _cutter(footprint(p, tp, tray, inset=tp.wall_thickness), t + tp.base_thickness, t + height + 1)
+    body = prism(footprint(p, tp, tray), t, t + height)
+    cavity = prism(footprint(p, tp, tray, inset=tp.wall_thickness), t + tp.base_thickness, t + height + 1)
     tabs = []
     for side in (-1, 1):
         centre = local_to_xy(p, tray, p.window_radius, side * p.slot_offset)
         face = slot(centre, p.slot_length - 2 * tp.tab_end_clearance, p.slot_width - 2 * tp.tab_clearance,
                     p.tray_angle(tray))
-        tabs.append(_cutter(face, t - tp.tab_depth, t))
+        tabs.append(prism(face, t - tp.tab_depth, t))
     solid = body.cut(cavity).fuse(*tabs).clean()
     return solid.Solids()[0]
 

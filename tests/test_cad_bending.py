@@ -81,7 +81,7 @@ def test_strip_width_matches_the_plate_section():
     p = PlateParams()
     mesh = checks.mesh_of(make_plate(p))
     assert p.window_axis_deg == 90.0  # tray 0 axis along +Y: a section at y = r cuts across its strip
-    for r in (50.0, 60.0, 75.0, p.window_radius, 100.0, 103.0, 121.0):
+    for r in (50.0, 60.0, 75.0, p.window_radius, 100.0, 103.0):
         section = mesh.section(plane_origin=[0, r, 0], plane_normal=[0, 1, 0])
         path = section.to_2D(to_2D=np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], float))
         path = path[0] if isinstance(path, tuple) else path

@@ -68,12 +68,12 @@ def cura_home(tmp_path: Path, package_bytes: bytes) -> Path:
     return home
 
 
-def run_cura(home: Path, mesh: Path, out: Path, settings: dict, timeout: float = 150) -> dict:
+def run_cura(home: Path, mesh: Path, out: Path, settings: dict, timeout: float = 150, *extra: str) -> dict:
     env = {**os.environ, "HOME": str(home), "QT_QPA_PLATFORM": "offscreen",
            "XDG_CONFIG_HOME": str(home / ".config"), "XDG_DATA_HOME": str(home / ".local" / "share"),
            "XDG_CACHE_HOME": str(home / ".cache")}
     args = [CURA_PYTHON, str(TOOLS / "cura_headless.py"), "--mesh", str(mesh), "--out", str(out),
-            "--machine", "creality_ender3", "--timeout", str(timeout - 20)]
+            "--machine", "creality_ender3", "--timeout", str(timeout - 20), *extra]
     for key, value in settings.items():
         args += ["--set", f"{key}={json.dumps(value)}"]
     done = subprocess.run(args, env=env, capture_output=True, text=True, timeout=timeout, cwd=home)
@@ -119,8 +119,8 @@ TAG = {"layer_height": 0.1, "layercode_enabled": True, "layercode_id": 4242, "la
 
 def test_cura_embeds_a_tag_that_verify_reads(tmp_path, package):
     out = tmp_path / "tagged.gcode"
-    report = run_cura(cura_home(tmp_path, package), real_part(tmp_path), out, TAG)
-    assert report["plugin_loaded"] and report["settings_present"]
+    report = run_cura(cura_home(tmp_path, package), real_part(tmp_path), out, TAG, 150, "--compare-coarse")
+    assert report["plugin_loaded"] and report["settings_present"] and report["settings_visible"]
     assert report["settings"]["layercode_enabled"] is True
     assert "EmbedLayerCode" in report["post_processing_scripts"]
     plugin = report["plugin_report"]
@@ -131,6 +131,11 @@ def test_cura_embeds_a_tag_that_verify_reads(tmp_path, package):
     code, result, stderr = verify(out)
     assert code == 0, stderr
     assert result["found"] and result["id"] == 4242 and result["check"] == "ok"
+    # the coarse slice the plugin made with CuraEngine's command line has the same toolpaths as
+    # Cura's own slice at h1 (the driver slices again in Cura at layer_height = h1 after saving)
+    same = report["coarse_comparison"]
+    assert same["layers"] > 50 and same["identical_layers"] == same["layers"] == same["other_layers"], same
+    print(f"\ncoarse vs Cura at h1: {same}")
     print(f"\nCura slice {report['phases']['cura_slice']} s, coarse slice {plugin['coarse_slice_s']} s, "
           f"splice {plugin['splice_s']} s, total {report['total_s']} s")
 

@@ -151,3 +151,15 @@ def test_cli_exit_codes(exe, tmp_path):
     ko = subprocess.run([py, "-m", "sim", str(bad)], cwd=PATCH, capture_output=True,
                         text=True)
     assert ko.returncode == 1 and "expose-tray" in ko.stdout
+
+
+def test_real_motor_trace_keeps_invariants():
+    # bytes sent by the patched upstream Motor (C++/tests/TwoTrayUT.cpp, built with
+    # upstream's CMake): start turn to tray 1, swaps before layers 3, 5 and 8, a jam
+    # on tray 1 at layer 6 resumed with ApproachAfterJam
+    path = PATCH / "tests" / "data" / "real_motor_8layers.trace"
+    report = run(path.read_text())
+    assert report.ok, report.violations
+    assert (report.exposures, report.swaps) == (8, 3)
+    assert report.max_batch <= P.BUFFER_COMMANDS
+    assert report.turn_signs.count(1) >= 2 and report.turn_signs.count(-1) >= 2

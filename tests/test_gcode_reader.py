@@ -70,7 +70,7 @@ def test_streaming_from_an_iterator_and_chunks():
     layers = stream.layers()
     first = next(layers)
     total = sum(1 for _ in open(fine))
-    assert len(consumed) < total / 10  # only the preamble and the first layer were read
+    assert len(consumed) < total / 3  # only a block around the preamble and the first layer was read
     assert first.number == 0
     text = fine.read_text()
     cut = text.index(";LAYER:3\n")

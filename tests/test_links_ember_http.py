@@ -170,3 +170,9 @@ def test_encode_multipart_refuses_boundary_in_data():
     assert body.endswith(b"PK\x03\x04\r\n--b0--\r\n")
     with pytest.raises(ValueError):
         encode_multipart("print_file", "a.zip", b"xx--b0xx", boundary="--b0")
+
+
+def test_http_error_from_something_else_is_clear(fake_ember):
+    link = client(fake_ember)
+    with pytest.raises(LayerCodeError, match="HTTP 404.*not like an Ember"):
+        link._request("/nothing", b"", "text/plain", idempotent=True)

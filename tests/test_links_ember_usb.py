@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from layercode.errors import LayerCodeError
-from layercode.links.ember_usb import EMBER_PID, EMBER_VID, find_embers, gadget_interfaces, interface_ipv4
+from layercode.links.ember_usb import EMBER_VID, find_embers, gadget_interfaces, interface_ipv4
 from test_links_fakes import FakeUsbBackend, ember_device
 
 

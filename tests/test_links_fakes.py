@@ -272,7 +272,7 @@ class FakeEmber:
                 fake.handle(self)
 
             def do_GET(self):
-                fake.reply(self, 404, {"error": "not found"})
+                fake.not_found(self)
 
         self.server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
         self.port = self.server.server_address[1]
@@ -326,6 +326,15 @@ class FakeEmber:
         handler.end_headers()
         handler.wfile.write(data)
 
+    def not_found(self, handler) -> None:
+        """Sinatra's answer to an unknown route: HTML, not JSON."""
+        data = b"<!DOCTYPE html><html><body><h2>Sinatra doesn't know this ditty.</h2></body></html>"
+        handler.send_response(404)
+        handler.send_header("Content-Type", "text/html;charset=utf-8")
+        handler.send_header("Content-Length", str(len(data)))
+        handler.end_headers()
+        handler.wfile.write(data)
+
     def handle(self, handler) -> None:
         length = int(handler.headers.get("Content-Length") or 0)
         body = handler.rfile.read(length)
@@ -342,7 +351,7 @@ class FakeEmber:
             elif path == "/print_file_uploads":
                 self.route_upload(handler, body)
             else:
-                self.reply(handler, 404, {"error": "not found"})
+                self.not_found(handler)
 
     def route_command(self, handler, body: bytes) -> None:
         form = urllib.parse.parse_qs(body.decode(), keep_blank_values=True)

@@ -344,3 +344,29 @@ def test_endless_refusal_ends_with_clear_error():
     with pytest.raises(MarlinError, match="keeps refusing line 1.*checksum mismatch"):
         streamer.send(["G28"])
     assert 20 < len(port.written) < 40
+
+
+def test_cli_control_file_pauses_and_cancels(fake_marlin_factory, tmp_path):
+    sim = fake_marlin_factory(line_delay=0.005)
+    commands = job(1000)
+    gcode = tmp_path / "job.gcode"
+    gcode.write_text("\n".join(commands) + "\n")
+    ctl = tmp_path / "job.ctl"
+    proc = subprocess.Popen([sys.executable, "-m", "layercode", "print", str(gcode), "--port", sim.path,
+                             "--timeout", "1", "--control", str(ctl)], cwd=ROOT, stdin=subprocess.DEVNULL,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 20
+    while len(sim.executed) < 30 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    ctl.write_text("pause\n")
+    while True:  # wait until sending stops
+        before = len(sim.executed)
+        time.sleep(0.4)
+        if len(sim.executed) == before:
+            break
+    paused_at = len(sim.executed)
+    ctl.write_text("cancel\n")
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2 and "asked by" in err and "print cancelled after" in err
+    assert 30 <= paused_at < 1000
+    assert sim.executed == commands[:paused_at] + list(CANCEL_SEQUENCE)

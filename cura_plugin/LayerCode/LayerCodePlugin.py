@@ -74,6 +74,7 @@ class LayerCodePlugin(Extension):
         stack = self._application.getGlobalContainerStack()
         if stack is not None:
             self._addSettings(stack.getBottom())
+            self._addVisibleSettings()
         backend = self._application.getBackend()
         if backend is not None and backend is not self._backend and hasattr(backend, "backendStateChange"):
             backend.backendStateChange.connect(self._onBackendStateChange)

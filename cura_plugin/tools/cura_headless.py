@@ -112,6 +112,8 @@ def main():
             report["plugin_loaded"] = PluginRegistry.getInstance().getPluginObject("LayerCode") is not None \
                 if "LayerCode" in PluginRegistry.getInstance().getActivePlugins() else False
             report["settings_present"] = stack.getProperty("layercode_enabled", "value") is not None
+            visible = app.getPreferences().getValue("general/visible_settings") or ""
+            report["settings_visible"] = "layercode_enabled" in visible.split(";")
             for item in args.set:
                 key, _, value = item.partition("=")
                 stack.userChanges.setProperty(key, "value", parse_value(value))
@@ -159,18 +161,27 @@ def main():
                 finish(0)
             state["coarse"] = list(plugin.last_coarse) if plugin is not None else []
             h1 = plugin.last_report.get("h1", 0.3) if plugin is not None else 0.3
+            state["done_events"] = 0
+
+            def on_state(new_state):
+                if int(new_state) == 3:
+                    state["done_events"] += 1
+
+            app.getBackend().backendStateChange.connect(on_state)
             app.getGlobalContainerStack().userChanges.setProperty("layer_height", "value", h1)
             state["phase"] = "reslice"
             state["since"] = time.monotonic()
         elif phase == "reslice":
             backend = app.getBackend()
-            if int(getattr(backend, "_backend_state", 0)) != 3 or time.monotonic() - state["since"] < 0.5:
-                now = time.monotonic()
-                if now - state.get("forced", 0) > 1.0 and int(getattr(backend, "_backend_state", 0)) == 1:
-                    backend.forceSlice()  # again if a settings check cancelled the last one
-                    state["forced"] = now
-                return
             scene = app.getController().getScene()
+            if not state["done_events"] or not (getattr(scene, "gcode_dict", None) or {}).get(0):
+                now = time.monotonic()
+                current = int(getattr(backend, "_backend_state", 0))
+                if (current == 1 and now - state.get("forced", 0) > 1.0) or now - state.get("forced", now) > 8.0:
+                    backend.forceSlice()  # again if a settings check cancelled the last one, or it stalled
+                    state["forced"] = now
+                    report["reslice_forced"] = report.get("reslice_forced", 0) + 1
+                return
             cura_chunks = scene.gcode_dict[0]
             report["coarse_comparison"] = compare_layers(cura_chunks, state["coarse"])
             mark("cura_coarse_slice")

@@ -2,7 +2,7 @@
 
 Ctrl-C pauses after the line in flight; on a terminal you are asked to resume (r) or
 cancel (c); without a terminal Ctrl-C cancels. A second Ctrl-C while paused cancels.
-``--control FILE``: write ``pause``, ``resume`` or ``cancel`` into FILE from elsewhere.
+--control FILE: write "pause", "resume" or "cancel" into FILE from elsewhere.
 Cancel stops sending and sends a stop sequence (heaters and fan off, platform 5 mm up,
 motors off). While paused the heaters stay on.
 """

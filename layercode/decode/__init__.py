@@ -204,8 +204,8 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
         return _no_tag("no complete path between two markers", start, stages, detail)
 
     best = None
-    total_starts = sum(len({p.crossings[0] for p in g}) for g in groups.values())
-    for length in sorted(groups, key=lambda L: -len({p.crossings[0] for p in groups[L]}))[:3]:
+    total_starts = sum(len({p.start for p in g}) for g in groups.values())
+    for length in sorted(groups, key=lambda L: -len({p.start for p in groups[L]}))[:3]:
         fmt = fmt_for(length)
         v = walk.vote(groups[length])
         payload = decode_payload(v.bits, fmt)

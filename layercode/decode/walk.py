@@ -122,6 +122,7 @@ class Path:
 
     crossings: tuple[int, ...]
     pair_bits: str
+    start: int = -1
 
     @property
     def data_bits(self) -> str | None:
@@ -137,51 +138,92 @@ def start_crossings(graph: Graph, rule: "StepRule") -> list[tuple[int, int]]:
     return [(int(d), 0) for d in ok.tolist() if int(d) in graph.links]
 
 
-def paths_from(graph: Graph, start: int, state: int, rule: "StepRule", delta: float = 0.35,
-               max_pairs: int = 130, budget: list[int] | None = None) -> Iterator[Path]:
-    """Depth-first paths from the start crossing ``start`` (lazily; best aligned first).
-
-    ``budget`` is a one-element list of remaining expansions shared by all walks.
-    """
-    base = graph.ly[start] if np.isfinite(graph.ly[start]) else np.nan
-    stack = [(start, state, (start,), "", base)]
-    cut = (rule.log_m + rule.log_n) / 2
+def walks_from(graph: Graph, start: int, delta: float = 0.35, max_steps: int = 80,
+               budget: list[int] | None = None) -> Iterator[tuple[int, ...]]:
+    """Maximal depth-first walks (tuples of crossings) from crossing ``start``, lazily, best
+    aligned step first. A step needs ``v_in · v_out ≥ delta`` and a measured ratio; a walk
+    ends where no step is possible or after ``max_steps``. ``budget`` is a one-element list
+    of remaining expansions shared by all walks."""
+    stack = [(start,)]
     while stack:
         if budget is not None:
             if budget[0] <= 0:
                 return
             budget[0] -= 1
-        d, state, taken, bits, base = stack.pop()
+        taken = stack.pop()
+        d = taken[-1]
         vx, vy = graph.v[d]
         children = []
-        for e in graph.links.get(d, ()):
-            align = vx * graph.v[e, 0] + vy * graph.v[e, 1]
-            if align < delta or e in taken or (e ^ 1) in taken:
-                continue
-            s = graph.s[e]
-            if not np.isfinite(s):
-                end = graph.s_end[e]
-                if np.isfinite(end) and rule.step(state, float(end))[0] == END:
-                    yield Path(taken + (e,), bits)
-                continue
-            bit, new_state = rule.step(state, float(s))
-            # an end marker must also be thick against the path's baseline h
-            thick = np.isfinite(base) and graph.ly[e] - base >= cut
-            if bit == END and np.isfinite(base) and not thick:
-                bit, new_state = (0, state) if state == 1 else (1, 1)
-            if bit == INVALID:
-                continue
-            if bit == END:
-                yield Path(taken + (e,), bits)
-                continue
-            if len(bits) + 1 > max_pairs:
-                continue
-            nb = base
-            if new_state == 0 and np.isfinite(graph.ly[e]):
-                nb = graph.ly[e] if not np.isfinite(base) else 0.5 * (base + graph.ly[e])
-            children.append((align, (e, new_state, taken + (e,), bits + str(bit), nb)))
+        if len(taken) <= max_steps:
+            for e in graph.links.get(d, ()):
+                align = vx * graph.v[e, 0] + vy * graph.v[e, 1]
+                if align < delta or e in taken or (e ^ 1) in taken:
+                    continue
+                if not (np.isfinite(graph.s[e]) or np.isfinite(graph.s_end[e])):
+                    continue
+                children.append((align, taken + (e,)))
+        if not children:
+            yield taken
+            continue
         children.sort(key=lambda c: c[0])
         stack.extend(c[1] for c in children)
+
+
+def layer_profile(graph: Graph, walk: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(log thickness of each layer entered, log ratio of each step) along a walk.
+
+    Layer i is the region entered by crossing i; its thickness is measured where the walk
+    enters it and where it leaves it (averaged). The last crossing may only have the lower
+    bound of a censored march.
+    """
+    idx = np.asarray(walk)
+    enter = graph.ly[idx]
+    s = graph.s[idx]
+    leave = np.full(len(idx), np.nan)
+    leave[:-1] = enter[1:] - s[1:]
+    thick = np.where(np.isfinite(enter) & np.isfinite(leave), (enter + leave) / 2,
+                     np.where(np.isfinite(enter), enter, leave))
+    last = idx[-1]
+    if not np.isfinite(s[-1]) and np.isfinite(graph.s_end[last]) and len(idx) > 1 and np.isfinite(thick[-2]):
+        thick[-1] = thick[-2] + graph.s_end[last]
+        s = s.copy()
+        s[-1] = graph.s_end[last]
+    return thick, s
+
+
+def strings_in_walk(graph: Graph, walk: tuple[int, ...], rule: "StepRule", window: int = 4):
+    """The framed strings of one walk: [(crossings from marker to marker, pair bits)].
+
+    Markers are layers thicker than √(M·N)·h, h being the local thin-layer level (the 25th
+    percentile of the layer thicknesses within ``window`` layers, markers left out); the
+    walk's start region counts as a marker. Bits are the paper's rule: |log ratio| ≥ log M / 2.
+    """
+    thick, s = layer_profile(graph, walk)
+    n = len(walk)
+    if n < 4:
+        return []
+    finite = np.isfinite(thick)
+    cut = (rule.log_m + rule.log_n) / 2
+    # first guess of markers from the raw profile, then a baseline without them
+    median = np.nanmedian(thick) if finite.any() else np.nan
+    rough = finite & (thick - median >= cut - rule.log_m / 2)
+    marker = np.zeros(n, bool)
+    for i in range(n):
+        lo, hi = max(0, i - window), min(n, i + window + 1)
+        near = thick[lo:hi][finite[lo:hi] & ~rough[lo:hi]]
+        if len(near) >= 3 and finite[i]:
+            marker[i] = thick[i] - np.percentile(near, 25) >= cut
+    out = []
+    prev = -1  # the start region is the first marker
+    for i in range(n):
+        if not marker[i]:
+            continue
+        steps = s[prev + 2: i]  # ratios between the non-marker layers prev+1 … i-1
+        if len(steps) >= 2 and np.isfinite(steps).all():
+            bits = "".join("1" if abs(v) >= rule.log_m / 2 else "0" for v in steps)
+            out.append((walk[prev + 1: i + 1], bits))
+        prev = i
+    return out
 
 
 @dataclass
@@ -215,45 +257,52 @@ def majority(strings: list[str], weights: list[float] | None = None) -> tuple[st
 
 
 def start_weights(paths: list[Path]) -> list[float]:
-    counts = Counter(p.crossings[0] for p in paths)
-    return [1.0 / counts[p.crossings[0]] for p in paths]
+    counts = Counter(p.start for p in paths)
+    return [1.0 / counts[p.start] for p in paths]
 
 
 def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, accept: Callable[[int], bool],
                   delta: float = 0.35, max_pairs: int = 130, min_paths: int = 64, agree: float = 0.8,
                   min_starts: int = 3, max_paths: int = 2000,
                   max_expansions: int = 40000) -> tuple[dict[int, list[Path]], int]:
-    """Walk from every start crossing in turn (round robin) and group the framed paths by
-    data length (only lengths ``accept`` allows).
+    """Walk from every start crossing in turn (round robin), cut each walk into the strings
+    between its markers and group the framed strings by data length (only lengths
+    ``accept`` allows). A string seen before (same crossings) is not counted again.
 
-    Early termination: once ``min_paths`` paths of one length from ``min_starts`` distinct
+    Early termination: once ``min_paths`` strings of one length from ``min_starts`` distinct
     starts are in and every bit agrees at ``agree`` or more, stop. Returns (paths by length,
-    paths examined).
+    walks examined).
     """
     budget = [max_expansions]
-    walks = [paths_from(graph, d, st, rule, delta, max_pairs, budget) for d, st in starts]
+    walks = [walks_from(graph, d, delta, 2 * max_pairs + 8, budget) for d, _ in starts]
     groups: dict[int, list[Path]] = defaultdict(list)
+    seen: set[tuple[int, ...]] = set()
     examined = 0
     next_check = min_paths
     while walks and examined < max_paths:
         alive = []
-        for walk in walks:
-            path = next(walk, None)
-            if path is None:
+        for w in walks:
+            taken = next(w, None)
+            if taken is None:
                 continue
-            alive.append(walk)
+            alive.append(w)
             examined += 1
-            data = path.data_bits
-            if data is None or not accept(len(data)):
-                continue
-            group = groups[len(data)]
-            group.append(path)
-            if len(group) >= next_check:
-                if len({p.crossings[0] for p in group}) >= min_starts:
-                    _, agreement = majority([p.data_bits for p in group], start_weights(group))
-                    if min(agreement) >= agree:
-                        return dict(groups), examined
-                next_check *= 2
+            for crossings, bits in strings_in_walk(graph, taken, rule):
+                if crossings in seen:
+                    continue
+                seen.add(crossings)
+                path = Path(crossings, bits, taken[0])
+                data = path.data_bits
+                if data is None or not accept(len(data)):
+                    continue
+                group = groups[len(data)]
+                group.append(path)
+                if len(group) >= next_check:
+                    if len({p.start for p in group}) >= min_starts:
+                        _, agreement = majority([p.data_bits for p in group], start_weights(group))
+                        if min(agreement) >= agree:
+                            return dict(groups), examined
+                    next_check *= 2
         walks = alive
     return dict(groups), examined
 
@@ -262,7 +311,7 @@ def vote(paths: list[Path]) -> Vote:
     """Start-weighted bitwise majority vote over paths that all give the same data length."""
     strings = [p.data_bits for p in paths]
     bits, agreement = majority(strings, start_weights(paths))
-    return Vote(bits, agreement, len(paths), len({p.crossings[0] for p in paths}), list(paths))
+    return Vote(bits, agreement, len(paths), len({p.start for p in paths}), list(paths))
 
 
 def length_counts(groups: dict[int, list[Path]]) -> Counter:

@@ -35,6 +35,11 @@ class SliceIndex:
     learned: Learned | None = None
     absolute_e: bool = True
     first_z_set_before_extrusion: list = field(default_factory=list)
+    # Kept only for layers whose top is a possible switch height (flat memory):
+    body_states: dict = field(default_factory=dict)   # layer -> state after its last extrusion
+    body_ends: dict = field(default_factory=dict)     # layer -> index after its last extrusion
+    end_states: dict = field(default_factory=dict)    # layer -> state at its end (-1: before layer 0)
+    last_layer_lines: int | None = None
 
     @property
     def layer_height(self) -> float | None:
@@ -59,10 +64,15 @@ def extrusion_bbox(layer: Layer) -> tuple | None:
     return None if lo_x == float("inf") else (lo_x, lo_y, hi_x, hi_y)
 
 
-def index_slice(stream: GcodeStream) -> SliceIndex:
-    """First pass over a slice: refuses rafts, empty files and truncated files."""
+def index_slice(stream: GcodeStream, keep_states=None) -> SliceIndex:
+    """First pass over a slice: refuses rafts, empty files and truncated files.
+
+    ``keep_states(z)``: for layers printed at ``z`` where it is true, the states a switch needs
+    are kept, so the second pass can copy those layers without interpreting them.
+    """
     stream.timing = stream.info.style != "cura"
     idx = SliceIndex(stream.name, stream.info)
+    idx.end_states[-1] = stream.state.copy()
     idx.start_code = [line.split(";")[0].strip() for line in stream.preamble
                       if line[:1] in "GMT" and not line.startswith(("G92", "M10", "M14", "M19", "M82", "M83"))
                       and " E" not in line]
@@ -87,6 +97,11 @@ def index_slice(stream: GcodeStream) -> SliceIndex:
             previous_time += layer.move_time
         idx.first_z_set_before_extrusion.append(
             layer.first_z_set >= 0 and (layer.first_extrusion < 0 or layer.first_z_set < layer.first_extrusion))
+        if keep_states is not None and keep_states(layer.z):
+            idx.body_states[layer.index] = layer.body_state()
+            idx.body_ends[layer.index] = layer.body_end
+            idx.end_states[layer.index] = layer.end
+        idx.last_layer_lines = len(layer.lines)
     if not idx.z:
         raise LayerCodeError(f"{stream.name} holds no layers")
     idx.learned = stream.learned
@@ -184,6 +199,32 @@ def _hms(seconds: float) -> str:
     return " ".join(parts)
 
 
+def _retime(text: str, elapsed: float, base: float | None, local: float | None) -> str:
+    """Rewrite the ``;TIME_ELAPSED:`` lines of a layer's text for its place in the output."""
+    key = ";TIME_ELAPSED:"
+    pos = text.find(key)
+    if pos < 0:
+        return text
+    pieces = []
+    start = 0
+    while pos >= 0:
+        if pos == 0 or text[pos - 1] == "\n":
+            end = text.find("\n", pos)
+            end = len(text) if end < 0 else end
+            try:
+                value = float(text[pos + len(key): end])
+            except ValueError:
+                value = None
+            if value is not None:
+                seconds = value - base if base is not None else local
+                pieces.append(text[start:pos])
+                pieces.append(f"{key}{elapsed + seconds:.6f}")
+                start = end
+        pos = text.find(key, pos + 1)
+    pieces.append(text[start:])
+    return "".join(pieces)
+
+
 class _Cursor:
     """Walks one source's layers forwards on demand."""
 
@@ -227,7 +268,16 @@ def emit(items: list, open_source: Callable[[str], GcodeStream], indexes: dict, 
 
     def fetch(item):
         layer = cursor(item.source).get(item.index)
-        return item.transform(layer) if item.transform else layer
+        return item.transform(layer, start_state(item, layer)) if item.transform else layer
+
+    def body_end(item, layer):
+        return layer.body_end if layer.start is not None else indexes[item.source].body_ends[item.index]
+
+    def body_state(item, layer):
+        return layer.body_state() if layer.start is not None else indexes[item.source].body_states[item.index]
+
+    def start_state(item, layer):
+        return layer.start if layer.start is not None else indexes[item.source].end_states[item.index - 1]
 
     layer = fetch(items[0])
     for n, item in enumerate(items):
@@ -241,21 +291,14 @@ def emit(items: list, open_source: Callable[[str], GcodeStream], indexes: dict, 
         if nxt is None or contiguous:
             body = layer.lines[1:]
         else:
-            body = layer.lines[1: max(1, layer.body_end)]
-        for line in body:
-            if line.startswith(";TIME_ELAPSED:"):
-                try:
-                    value = float(line[14:])
-                except ValueError:
-                    continue
-                local = value - base if base is not None else item.duration + getattr(layer, "extra_seconds", 0.0)
-                line = f";TIME_ELAPSED:{elapsed + local:.6f}\n"
-            out.append(line)
+            body = layer.lines[1: max(1, body_end(item, layer))]
+        local = None if base is not None else item.duration + getattr(layer, "extra_seconds", 0.0)
+        out.append(_retime("".join(body), elapsed, base, local))
         elapsed += item.duration + getattr(layer, "extra_seconds", 0.0)
         if nxt is not None and not contiguous:
-            a = layer.body_state()
+            a = body_state(item, layer)
             next_layer = fetch(nxt)
-            b = next_layer.start
+            b = start_state(nxt, next_layer)
             keep = b.z < a.z and indexes[nxt.source].first_z_set_before_extrusion[nxt.index]
             if b.z < a.z - Z_TOL and not keep:
                 raise LayerCodeError(

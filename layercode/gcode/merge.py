@@ -24,7 +24,7 @@ from layercode.gcode.engine import Z_TOL, Item, Totals, emit, index_slice, switc
 from layercode.gcode.reader import Layer, open_gcode, read_chunks, read_layers
 from layercode.gcode.splice import (SpliceReport, _reiterable, _resolve_plan, _tops, check_heights,
                                     write_blocks)
-from layercode.gcode.state import advance, fmt
+from layercode.gcode.state import State, advance, fmt
 
 DEFAULT_MAX_FLOW = 12.0  # mm³/s, a common 0.4 mm hot end
 DEFAULT_FILAMENT_DIAMETER = 1.75
@@ -84,15 +84,18 @@ class _Thicken:
         self.dz, self.k, self.max_flow, self.area = dz, k, max_flow, area
         self.extra_seconds = 0.0
 
-    def __call__(self, layer: Layer) -> Layer:
+    def __call__(self, layer: Layer, start: State) -> Layer:
         self.extra_seconds = 0.0
-        st = layer.start.copy()
+        body_end = layer.body_end
+        if body_end < 0:  # a text-only layer: find its last extrusion
+            body_end = advance(layer.lines, start.copy()).last_extrusion + 1
+        st = start.copy()
         x, y, z, e_in, f_in = st.x, st.y, st.z, st.e, st.f
         abs_e, abs_xyz = st.absolute_e, st.absolute_xyz
         e_out = e_in
         f_out = f_in
         out = [layer.lines[0]]
-        for line in layer.lines[1: layer.body_end]:
+        for line in layer.lines[1: body_end]:
             if not line.startswith(("G0 ", "G1 ", "G92")):
                 if line.startswith(("M82", "M83", "G90", "G91")):
                     abs_e = True if line.startswith("M82") else False if line.startswith("M83") else abs_e
@@ -152,7 +155,7 @@ class _Thicken:
                     parts.append(w)
             out.append(" ".join(parts) + (" ;" + comment.rstrip("\n") if comment else "") + "\n")
             x, y, z = nx, ny, nz
-        start = layer.start.copy()
+        start = start.copy()
         if start.absolute_xyz:
             start.z += self.dz
         end = start.copy()
@@ -167,7 +170,7 @@ def merge_blocks(open_fine, plan, *, z_offset: float = 0.0, max_flow: float | No
                  filament_diameter: float | None = None):
     """Pass 1 now; returns ``(report, blocks)`` like ``splice_blocks``."""
     plan = _resolve_plan(plan)
-    fine = index_slice(open_fine())
+    fine = index_slice(open_fine(), _keep_for_merge(plan, z_offset))
     h0 = fine.layer_height
     if h0 is None:
         raise LayerCodeError("a slice with a single layer cannot be merged", "slice a taller part")
@@ -208,21 +211,50 @@ def merge_blocks(open_fine, plan, *, z_offset: float = 0.0, max_flow: float | No
     notes = [f";LAYERCODE:merge id={plan.payload.get('id')} fine_h={h0:g} k={p.k} layers={len(items)} "
              f"max_flow={max_flow}\n", f";LAYERCODE_FINE_TIME:{fine_seconds:.1f}\n"]
     totals = Totals(len(items), seconds, extruded, max_z, fine.info.volumetric, notes)
-    return report, emit(items, lambda name: open_fine(), {"fine": fine}, totals, settings,
-                        None if fine.info.volumetric else area)
+    return report, emit(items, lambda name: open_fine(parse=False, last_split=fine.last_layer_lines), {"fine": fine},
+                        totals, settings, None if fine.info.volumetric else area)
+
+
+def _keep_for_merge(plan, z_offset: float):
+    """``keep(z)`` for the first pass: layers topped by a coding boundary, and the layers just
+    below the fine layers a coarse layer may copy (their end state is the copy's start)."""
+    import bisect
+
+    tops = list(plan.boundaries())
+    p = plan.printing
+    if p is not None:
+        h0, h1 = p.h0, p.h1
+        for ci, coding in enumerate(plan.layers):
+            if coding.color != "white":
+                continue
+            end = plan.height_mm + h1 if ci == len(plan.layers) - 1 else coding.end
+            t = coding.start + h1
+            while t <= end + Z_TOL:
+                middle = t - h1 / 2
+                candidates = [t - h1 + h0 * (j + 1) for j in range(p.k)]
+                best = min(abs(c - h0 / 2 - middle) for c in candidates)
+                tops += [c - h0 for c in candidates if abs(c - h0 / 2 - middle) <= best + 1e-9]
+                t += h1
+    tops.sort()
+
+    def keep(z: float) -> bool:
+        local = z - z_offset
+        i = bisect.bisect_left(tops, local - Z_TOL)
+        return i < len(tops) and abs(tops[i] - local) <= Z_TOL
+    return keep
 
 
 def merge_lines(lines: Iterable[str], plan, *, z_offset: float = 0.0, max_flow: float | None = DEFAULT_MAX_FLOW,
                 filament_diameter: float | None = None) -> Iterator[str]:
     lines = _reiterable(lines)
-    _, blocks = merge_blocks(lambda: read_layers(lines, "the fine slice"), plan, z_offset=z_offset,
+    _, blocks = merge_blocks(lambda **kw: read_layers(lines, "the fine slice", **kw), plan, z_offset=z_offset,
                              max_flow=max_flow, filament_diameter=filament_diameter)
-    return (line for _, chunk in blocks for line in chunk)
+    return (line for _, pieces in blocks for piece in pieces for line in piece.splitlines(True))
 
 
 def merge_chunks(chunks: list, plan, *, z_offset: float = 0.0, max_flow: float | None = DEFAULT_MAX_FLOW,
                  filament_diameter: float | None = None) -> list:
-    _, blocks = merge_blocks(lambda: read_chunks(chunks, "the fine slice"), plan,
+    _, blocks = merge_blocks(lambda **kw: read_chunks(chunks, "the fine slice", **kw), plan,
                              z_offset=z_offset, max_flow=max_flow, filament_diameter=filament_diameter)
     return ["".join(chunk) for _, chunk in blocks]
 
@@ -230,7 +262,7 @@ def merge_chunks(chunks: list, plan, *, z_offset: float = 0.0, max_flow: float |
 def merge_file(path, plan, output, *, z_offset: float = 0.0, max_flow: float | None = DEFAULT_MAX_FLOW,
                filament_diameter: float | None = None) -> SpliceReport:
     check_not_input(output, path)
-    report, blocks = merge_blocks(lambda: open_gcode(path), plan, z_offset=z_offset, max_flow=max_flow,
+    report, blocks = merge_blocks(lambda **kw: open_gcode(path, **kw), plan, z_offset=z_offset, max_flow=max_flow,
                                   filament_diameter=filament_diameter)
     write_blocks(output, blocks)
     return report

@@ -69,7 +69,7 @@ class Layer:
         return st
 
 
-def _line_blocks(lines: Iterable[str], size: int = 1 << 20) -> Iterator[str]:
+def _line_blocks(lines: Iterable[str], size: int = 1 << 15) -> Iterator[str]:
     """Group lines (newlines added where missing) into blocks that end at a line end."""
     group, total = [], 0
     for line in lines:
@@ -98,9 +98,12 @@ class GcodeStream:
     are ready on construction; ``layers()`` yields each ``Layer``; ``epilogue`` is filled when the
     layers are exhausted. Use ``read_layers``, ``read_chunks`` or ``open_gcode`` to make one."""
 
-    def __init__(self, blocks: Iterable[str], name: str = "G-code", timing: bool = False, on_close=None):
+    def __init__(self, blocks: Iterable[str], name: str = "G-code", timing: bool = False, on_close=None,
+                 parse: bool = True, last_split: int | None = None):
         self.name = name
         self.timing = timing
+        self.parse = parse              # False: layers carry their lines only (no states, no z)
+        self.last_split = last_split    # text mode: lines of the last layer (the rest is the epilogue)
         self._chunks = self._split(iter(blocks))
         self._on_close = on_close
         self.state = State()
@@ -222,6 +225,8 @@ class GcodeStream:
 
     # --- layers ------------------------------------------------------------------------------
     def _make_layer(self, chunk: list, index: int) -> Layer:
+        if not self.parse:
+            return Layer(index, index, float("nan"), chunk, None, None, -1, 0.0, None, 0.0, -1, -1)
         start = self.state.copy()
         stats = advance(chunk, self.state, self.learned, self.timing)
         marker = chunk[0]
@@ -254,12 +259,16 @@ class GcodeStream:
                 raise LayerCodeError(f"{self.name} holds no layers")
             if not chunk[-1].endswith("\n"):
                 chunk[-1] += "\n"
-            last, self.epilogue = self._split_last(chunk)
+            if self.parse or self.last_split is None:
+                last, self.epilogue = self._split_last(chunk)
+            else:
+                last, self.epilogue = chunk[: self.last_split], chunk[self.last_split:]
             layer = self._make_layer(last, index)
-            advance(self.epilogue, self.state)
-            self._parse_footer()
             self.layer_total = index + 1
-            self._check_complete(layer)
+            if self.parse:
+                advance(self.epilogue, self.state)
+                self._parse_footer()
+                self._check_complete(layer)
             yield layer
         finally:
             self.close()
@@ -296,14 +305,14 @@ def _float(text: str):
         return None
 
 
-def read_layers(lines: Iterable[str], name: str = "G-code", timing: bool = False) -> GcodeStream:
+def read_layers(lines: Iterable[str], name: str = "G-code", timing: bool = False, **options) -> GcodeStream:
     """A ``GcodeStream`` over any iterable of lines (newlines added where missing)."""
-    return GcodeStream(_line_blocks(lines), name=name, timing=timing)
+    return GcodeStream(_line_blocks(lines), name=name, timing=timing, **options)
 
 
-def read_chunks(chunks: Iterable[str], name: str = "G-code", timing: bool = False) -> GcodeStream:
+def read_chunks(chunks: Iterable[str], name: str = "G-code", timing: bool = False, **options) -> GcodeStream:
     """A ``GcodeStream`` over Cura-style chunks (strings of whole lines, e.g. ``gcode_dict``)."""
-    return GcodeStream(_chunk_blocks(chunks), name=name, timing=timing)
+    return GcodeStream(_chunk_blocks(chunks), name=name, timing=timing, **options)
 
 
 def lines_of_chunks(chunks: Iterable[str]) -> Iterator[str]:
@@ -341,8 +350,9 @@ def _file_blocks(handle, size: int = 1 << 20) -> Iterator[str]:
         yield block
 
 
-def open_gcode(path, timing: bool = False) -> GcodeStream:
-    """A ``GcodeStream`` reading the file at ``path`` (closed when the layers are exhausted)."""
+def open_gcode(path, timing: bool = False, **options) -> GcodeStream:
+    """A ``GcodeStream`` reading the file at ``path`` (closed when the layers are exhausted).
+    ``options``: ``parse=False`` for a text-only pass (see ``GcodeStream``)."""
     check_gcode_file(path)
     handle = open(path, encoding="utf-8", errors="replace", newline=None)
-    return GcodeStream(_file_blocks(handle), name=os.fspath(path), timing=timing, on_close=handle.close)
+    return GcodeStream(_file_blocks(handle), name=os.fspath(path), timing=timing, on_close=handle.close, **options)

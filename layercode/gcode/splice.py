@@ -175,10 +175,12 @@ def _reiterable(lines):
 
 def splice_blocks(open_fine, open_coarse, plan, z_offset: float = 0.0):
     """Pass 1 (checks, selection) now; returns ``(report, blocks)`` with blocks a lazy
-    iterator of ``(kind, lines)``. ``open_*`` are callables returning a fresh ``GcodeStream``."""
+    iterator of ``(kind, pieces)`` (strings of whole lines). ``open_*(**options)`` return a fresh
+    ``GcodeStream``; the second pass opens them with ``parse=False`` (text only)."""
     plan = _resolve_plan(plan)
-    fine = index_slice(open_fine())
-    coarse = index_slice(open_coarse())
+    keep = _at_boundary(plan, z_offset)
+    fine = index_slice(open_fine(), keep)
+    coarse = index_slice(open_coarse(), keep)
     check_pair(fine, coarse, plan, z_offset)
     items = select_layers(_tops(fine, z_offset), _tops(coarse, z_offset), plan)
     indexes = {"fine": fine, "coarse": coarse}
@@ -199,8 +201,24 @@ def splice_blocks(open_fine, open_coarse, plan, z_offset: float = 0.0):
     totals = Totals(len(items), seconds, extruded, max_z, fine.info.volumetric, notes)
     opener = {"fine": open_fine, "coarse": open_coarse}
 
-    blocks = emit(items, lambda name: opener[name](), indexes, totals, settings, _area(fine.info.filament_diameter))
+    def text_pass(name):
+        return opener[name](parse=False, last_split=indexes[name].last_layer_lines)
+
+    blocks = emit(items, text_pass, indexes, totals, settings, _area(fine.info.filament_diameter))
     return report, blocks
+
+
+def _at_boundary(plan, z_offset: float):
+    """``keep(z)``: is a layer printed at ``z`` topped by a coding boundary (a possible switch)?"""
+    import bisect
+
+    bounds = sorted(plan.boundaries())
+
+    def keep(z: float) -> bool:
+        t = z - z_offset
+        i = bisect.bisect_left(bounds, t - Z_TOL)
+        return i < len(bounds) and abs(bounds[i] - t) <= Z_TOL
+    return keep
 
 
 def _switch_seconds(s, lift: float) -> float:
@@ -217,15 +235,15 @@ def splice_lines(fine_lines: Iterable[str], coarse_lines: Iterable[str], plan, *
                  ) -> Iterator[str]:
     """The spliced G-code line by line (see the module docstring). Raises before yielding."""
     fine_lines, coarse_lines = _reiterable(fine_lines), _reiterable(coarse_lines)
-    _, blocks = splice_blocks(lambda: read_layers(fine_lines, "the fine slice"),
-                              lambda: read_layers(coarse_lines, "the coarse slice"), plan, z_offset)
-    return (line for _, lines in blocks for line in lines)
+    _, blocks = splice_blocks(lambda **kw: read_layers(fine_lines, "the fine slice", **kw),
+                              lambda **kw: read_layers(coarse_lines, "the coarse slice", **kw), plan, z_offset)
+    return (line for _, pieces in blocks for piece in pieces for line in piece.splitlines(True))
 
 
 def splice_chunks(fine_chunks: list, coarse_chunks: list, plan, *, z_offset: float = 0.0) -> list:
     """Cura ``gcode_dict`` chunks in, chunks out: ``[header, start, layer 0, …, end]``."""
-    _, blocks = splice_blocks(lambda: read_chunks(fine_chunks, "the fine slice"),
-                              lambda: read_chunks(coarse_chunks, "the coarse slice"),
+    _, blocks = splice_blocks(lambda **kw: read_chunks(fine_chunks, "the fine slice", **kw),
+                              lambda **kw: read_chunks(coarse_chunks, "the coarse slice", **kw),
                               plan, z_offset)
     return ["".join(lines) for _, lines in blocks]
 
@@ -242,6 +260,7 @@ def splice_files(fine, coarse, plan, output, *, z_offset: float = 0.0) -> Splice
     for path in (fine, coarse):
         if os.path.exists(output) and os.path.exists(path) and os.path.samefile(output, path):
             raise LayerCodeError(f"output {output} is an input", "choose another output path")
-    report, blocks = splice_blocks(lambda: open_gcode(fine), lambda: open_gcode(coarse), plan, z_offset)
+    report, blocks = splice_blocks(lambda **kw: open_gcode(fine, **kw), lambda **kw: open_gcode(coarse, **kw),
+                                   plan, z_offset)
     write_blocks(output, blocks)
     return report

@@ -39,6 +39,8 @@ PRINTING_STATES = frozenset({
     "MovingToPause", "Paused", "MovingToResume", "SwappingTray", "ConfirmCancel",
 })
 PRINT_DATA_SUBSTATES = frozenset({"LoadedPrintData", "HavePrintData", "PrintCompleted", "PrintCanceled"})
+# The printer sits on a local link: never send its requests through an HTTP proxy.
+_OPENER = urllib.request.build_opener(urllib.request.ProxyHandler({}))
 # Connection failures where the request certainly did not reach the server.
 _NOT_DELIVERED = (ConnectionRefusedError,)
 
@@ -145,14 +147,18 @@ class EmberHTTP:
             if attempt:
                 time.sleep(self.retry_delay)
             try:
-                with urllib.request.urlopen(request, timeout=timeout or self.timeout) as response:
+                with _OPENER.open(request, timeout=timeout or self.timeout) as response:
                     return _json_body(response.read(), self.host, path)
             except urllib.error.HTTPError as exc:
                 payload = exc.read()
                 try:
-                    message = json.loads(payload).get("error") or payload.decode(errors="replace")
+                    message = json.loads(payload).get("error")
                 except (ValueError, AttributeError):
-                    message = payload.decode(errors="replace")[:200]
+                    message = None
+                if not message:
+                    raise LayerCodeError(
+                        f"{self.host} answered {path} with HTTP {exc.code} {exc.reason}, not like an Ember's "
+                        "smith-server", "check --host; the Ember's USB link address is 192.168.7.2") from None
                 raise EmberRefused(exc.code, str(message), self.host, path) from None
             except (urllib.error.URLError, OSError, http.client.HTTPException) as exc:
                 reason = getattr(exc, "reason", exc)

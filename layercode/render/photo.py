@@ -117,29 +117,18 @@ class _Scene:
 
 
 def _edge_pixels(band, lit, depth, normal, focal_px) -> np.ndarray:
-    """Pixels next to a change of coverage, band, shadow, depth jump or crease."""
+    """Pixels next to a change of coverage, band, shadow, depth jump (> 8 pixel footprints) or
+    crease (normals > ~25° apart) with a 4-neighbour."""
     flags = np.zeros(band.shape, bool)
     footprint = np.maximum(depth, 1e-6) / focal_px
-    for axis in (0, 1):
-        def pair(a):
-            first = [slice(None)] * 2
-            second = [slice(None)] * 2
-            first[axis], second[axis] = slice(None, -1), slice(1, None)
-            return a[tuple(first)], a[tuple(second)]
-
-        b0, b1 = pair(band)
-        l0, l1 = pair(lit)
-        d0, d1 = pair(depth)
-        n0, n1 = pair(normal)
-        f0, _ = pair(footprint)
-        both = (b0 >= 0) & (b1 >= 0)
-        jump = (np.abs(d0 - d1) > 8 * f0) | (np.einsum("...k,...k->...", n0, n1) < 0.9)
-        differ = (b0 != b1) | (l0 != l1) | (both & jump)
-        first = [slice(None)] * 2
-        second = [slice(None)] * 2
-        first[axis], second[axis] = slice(None, -1), slice(1, None)
-        flags[tuple(first)] |= differ
-        flags[tuple(second)] |= differ
+    for lo, hi in (((slice(None, -1), slice(None)), (slice(1, None), slice(None))),
+                   ((slice(None), slice(None, -1)), (slice(None), slice(1, None)))):
+        both = (band[lo] >= 0) & (band[hi] >= 0)
+        jump = (np.abs(depth[lo] - depth[hi]) > 8 * footprint[lo]) | \
+            (np.einsum("...k,...k->...", normal[lo], normal[hi]) < 0.9)
+        differ = (band[lo] != band[hi]) | (lit[lo] != lit[hi]) | (both & jump)
+        flags[lo] |= differ
+        flags[hi] |= differ
     return flags
 
 

@@ -24,13 +24,28 @@
 #include <string>
 #include <vector>
 
+#include <typeinfo>
+#include <string.h>
+#include <sys/stat.h>
+
 #include <CommandInterpreter.h>
+#include <Filenames.h>
 #include <I_I2C_Device.h>
 #include <LayerSettings.h>
 #include <Motor.h>
 #include <MotorController.h>
+#include <PrintEngine.h>
+#include <PrinterStateMachine.h>
+#include <PrinterStatusQueue.h>
+#include <Projector.h>
 #include <Settings.h>
+#include <Shared.h>
+#include <Timer.h>
 #include <TwoTray.h>
+#include <utils.h>
+
+#include "support/FileUtils.hpp"
+#include "support/NullI2C_Device.hpp"
 
 #define SETTINGS (PrinterSettings::Instance())
 
@@ -253,6 +268,95 @@ void StockTest()
         Fail("StockTest", "tray 1 accepted without TwoTrayPlate");
 }
 
+bool InState(PrinterStateMachine* psm, const char* name)
+{
+    for (PrinterStateMachine::state_iterator s = psm->state_begin();
+         s != psm->state_end(); ++s)
+        if (strstr(typeid(*s).name(), name) != NULL)
+            return true;
+    std::cout << "\texpected state " << name << ", in";
+    for (PrinterStateMachine::state_iterator s = psm->state_begin();
+         s != psm->state_end(); ++s)
+        std::cout << " " << typeid(*s).name();
+    std::cout << std::endl;
+    return false;
+}
+
+// The real state machine: layer 1 on tray 0, TrayIndex 1 for layer 2, a
+// SWAPTRAY during layer 2 and no TrayIndex for layers 3 and 4.
+void StateMachineTest()
+{
+    const char* test = "StateMachineTest";
+    SETTINGS.RestoreAll();
+    std::string dataDir = CreateTempDir();
+    std::string printDir = dataDir + "/" + PRINT_DATA_NAME;
+    mkdir(printDir.c_str(), 0755);
+    for (int i = 1; i <= 4; ++i)
+        Copy("resources/slices/slice_1.png",
+             printDir + "/slice_" + std::to_string(i) + ".png");
+    std::ofstream(printDir + "/" + PER_LAYER_SETTINGS_FILE)
+        << "Layer,TrayIndex\n1,0\n2,1\n3,\n4,\n";
+    SETTINGS.Set(PRINT_DATA_DIR, dataDir);
+    SETTINGS.Set(TWO_TRAY_PLATE, 1);
+    SETTINGS.Set(DETECT_JAMS, 0);
+    SETTINGS.Save();
+
+    RecordingI2C i2c;
+    NullI2C_Device nullI2c;
+    Motor motor(i2c);
+    PrinterStatusQueue statusQueue;
+    Timer t1, t2, t3, t4;
+    Projector projector(nullI2c);
+    PrintEngine pe(false, motor, projector, statusQueue, t1, t2, t3, t4);
+    ICallback* cb = &pe;
+    unsigned char ok = MC_STATUS_SUCCESS;
+    pe.Begin();
+    PrinterStateMachine* psm = pe.GetStateMachine();
+    cb->Callback(MotorInterrupt, EventData(ok));
+    if (!InState(psm, "Home"))
+        return Fail(test, "not Home after homing");
+    ((ICommandTarget*)&pe)->Handle(Start);
+    if (!InState(psm, "MovingToStartPosition"))
+        return Fail(test, "print did not start");
+    cb->Callback(MotorInterrupt, EventData(ok));
+    psm->process_event(EvRightButton());   // skip calibration
+
+    const int wantTray[] = {0, 0, 1, 0, 0};
+    const bool swapBefore[] = {false, false, true, true, false};
+    int swaps = 0;
+    for (int layer = 1; layer <= 4; ++layer)
+    {
+        if (!InState(psm, "Exposing"))
+            return Fail(test, "not exposing layer " + std::to_string(layer));
+        if (TwoTray::Planner().CurrentTray() != wantTray[layer])
+            return Fail(test, "wrong tray at layer " + std::to_string(layer));
+        if (layer == 2)
+            ((ICommandTarget*)&pe)->Handle(RequestTraySwap);
+        cb->Callback(ExposureEnd, EventData(0));
+        if (!InState(psm, "Separating"))
+            return Fail(test, "not separating");
+        cb->Callback(MotorInterrupt, EventData(ok));
+        if (layer < 4 && swapBefore[layer + 1])
+        {
+            if (!InState(psm, "SwappingTray"))
+                return Fail(test, "no swap before layer " +
+                                  std::to_string(layer + 1));
+            ++swaps;
+            cb->Callback(MotorInterrupt, EventData(ok));
+        }
+        if (!InState(psm, "Approaching"))
+            return Fail(test, "not approaching");
+        // the exposure timer was cut short by the simulated ExposureEnd
+        Exposing::ClearPendingExposureInfo();
+        cb->Callback(MotorInterrupt, EventData(ok));
+    }
+    if (swaps != 2 || !InState(psm, "Homing"))
+        Fail(test, "print did not end with two swaps");
+    cb->Callback(MotorInterrupt, EventData(ok));
+    RemoveDir(dataDir);
+    SETTINGS.RestoreAll();
+}
+
 int main(int argc, char** argv)
 {
     std::cout << "%SUITE_STARTING% TwoTrayUT" << std::endl;
@@ -273,6 +377,10 @@ int main(int argc, char** argv)
     std::cout << "%TEST_STARTED% StockTest (TwoTrayUT)" << std::endl;
     StockTest();
     std::cout << "%TEST_FINISHED% time=0 StockTest (TwoTrayUT)" << std::endl;
+
+    std::cout << "%TEST_STARTED% StateMachineTest (TwoTrayUT)" << std::endl;
+    StateMachineTest();
+    std::cout << "%TEST_FINISHED% time=0 StateMachineTest (TwoTrayUT)" << std::endl;
 
     std::cout << "%SUITE_FINISHED% time=0" << std::endl;
     return mainReturnValue;
