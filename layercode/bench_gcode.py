@@ -3,8 +3,9 @@
 ``python -m layercode.bench_gcode [--mb 200] [--keep DIR]``: slices a 40 mm cylinder with the real
 CuraEngine at 0.1 mm and 0.3 mm, repeats its layers with rising Z until the fine file is at least
 ``--mb`` megabytes (the coarse file follows the same part), plans a tag over the whole height and
-times reading, verify, splice and merge. Peak memory is the process's maximum resident set size
-(``resource.getrusage``), printed before and after each stage: it must stay flat.
+times reading, splice, verify and merge, each in a fresh interpreter: wall and CPU time (other
+processes share the machine, so CPU time is the steadier figure) and that process's peak
+resident set size (``VmHWM``, else ``resource.getrusage``), which must stay flat, i.e. far below the file size.
 The files are written to a temporary folder and removed afterwards.
 """
 
@@ -21,6 +22,14 @@ from pathlib import Path
 
 
 def peak_mb() -> float:
+    """This process's peak resident set size (MB): VmHWM on Linux (ru_maxrss survives exec)."""
+    try:
+        with open("/proc/self/status") as handle:
+            for line in handle:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
@@ -82,25 +91,63 @@ def generate(source: Path, target: Path, height: float, h: float, first: float) 
     return count
 
 
-def stage(name: str, fn, megabytes: float):
-    before = peak_mb()
-    started = time.perf_counter()
-    result = fn()
-    seconds = time.perf_counter() - started
-    print(f"{name:<34} {megabytes:8.1f} MB in {seconds:6.2f} s = {megabytes / seconds:6.1f} MB/s   "
-          f"peak RSS {before:6.1f} → {peak_mb():6.1f} MB")
-    return result
+STAGES = ("read", "splice", "verify", "merge")
+
+
+def run_stage(name: str, paths: list) -> dict:
+    """One stage in this process; returns seconds (wall, CPU) and the peak RSS."""
+    from layercode.gcode import merge_file, open_gcode, splice_files, verify_file
+    from layercode.plan import LayerPlan
+
+    rss_before = peak_mb()
+    wall, cpu = time.perf_counter(), time.process_time()
+    extra = {}
+    if name == "read":
+        extra["layers"] = sum(1 for _ in open_gcode(paths[0]).layers())
+    elif name == "splice":
+        extra.update(splice_files(paths[0], paths[1], LayerPlan.load(paths[2]), paths[3]).to_dict())
+    elif name == "verify":
+        result = verify_file(paths[0])
+        extra.update(found=result.found, id=result.id, check=result.check)
+    elif name == "merge":
+        extra.update(merge_file(paths[0], LayerPlan.load(paths[1]), paths[2]).to_dict())
+    return {"wall": time.perf_counter() - wall, "cpu": time.process_time() - cpu, "rss_before": rss_before,
+            "rss_peak": peak_mb(), **extra}
+
+
+def stage(name: str, paths: list, megabytes: float) -> dict:
+    """Run a stage in a fresh interpreter (so its peak memory is its own) and print its figures."""
+    import json
+    import subprocess
+
+    done = subprocess.run([sys.executable, "-m", "layercode.bench_gcode", "--stage", name, *map(str, paths)],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        raise SystemExit(f"stage {name} failed:\n{done.stderr}")
+    r = json.loads(done.stdout.strip().splitlines()[-1])
+    print(f"{name:<7} {megabytes:7.1f} MB: wall {r['wall']:6.2f} s = {megabytes / r['wall']:5.1f} MB/s, "
+          f"CPU {r['cpu']:6.2f} s = {megabytes / r['cpu']:5.1f} MB/s; peak RSS {r['rss_peak']:5.1f} MB "
+          f"(after imports {r['rss_before']:5.1f} MB)")
+    return r
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m layercode.bench_gcode", description=__doc__.split("\n")[0])
     parser.add_argument("--mb", type=float, default=200.0, help="size of the fine G-code (default 200 MB)")
     parser.add_argument("--keep", metavar="DIR", help="keep the generated files in DIR")
+    parser.add_argument("--stage", choices=STAGES, help=argparse.SUPPRESS)
+    parser.add_argument("paths", nargs="*", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.stage:
+        import json
+
+        from layercode.gcode import open_gcode  # noqa: F401  (imports counted before the stage)
+
+        print(json.dumps(run_stage(args.stage, args.paths)))
+        return 0
 
     import trimesh
 
-    from layercode.gcode import merge_file, open_gcode, splice_files, verify_file
     from layercode.payload import PayloadFormat
     from layercode.plan import Printing, make_plan
     from layercode.slicers import slice_mesh
@@ -119,33 +166,32 @@ def main(argv=None) -> int:
         fine, coarse = tmp / "fine.gcode", tmp / "coarse.gcode"
         started = time.perf_counter()
         n_fine = generate(fine_small, fine, height, 0.1, 0.3)
+        if fine.stat().st_size < args.mb * 1e6:  # the repeated layer is smaller than the average one
+            height = round(height * args.mb * 1e6 / fine.stat().st_size * 1.01 / 0.3 + 1) * 0.3 + 0.3
+            n_fine = generate(fine_small, fine, height, 0.1, 0.3)
         n_coarse = generate(coarse_small, coarse, height, 0.3, 0.3)
         fine_mb, coarse_mb = fine.stat().st_size / 1e6, coarse.stat().st_size / 1e6
         print(f"generated {fine_mb:.1f} MB fine ({n_fine} layers) + {coarse_mb:.1f} MB coarse ({n_coarse} layers), "
               f"a {height:.1f} mm part, in {time.perf_counter() - started:.1f} s")
         plan = make_plan(height, 0xBEEF, PayloadFormat(bits=16, check="crc8"), copies=3,
                          printing=Printing(0.1, 3, 0.3))
+        plan_path = tmp / "plan.json"
+        plan.save(plan_path)
         print(f"plan: {len(plan.layers)} coding layers, h = {plan.h_mm:.4g} mm, {plan.copies} copies; "
-              f"python {sys.version.split()[0]}, {os.cpu_count()} cores")
-
-        def read():
-            stream = open_gcode(fine)
-            return sum(1 for _ in stream.layers())
-
-        stage("read layers (fine)", read, fine_mb)
+              f"python {sys.version.split()[0]}, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
+        stage("read", [fine], fine_mb)
         out = tmp / "spliced.gcode"
-        report = stage("splice (2 passes over both inputs)", lambda: splice_files(fine, coarse, plan, out),
-                       fine_mb + coarse_mb)
+        r = stage("splice", [fine, coarse, plan_path, out], fine_mb + coarse_mb)
         out_mb = out.stat().st_size / 1e6
-        print(f"  spliced: {out_mb:.1f} MB, {report.layers} layers, {report.switches} switches, "
-              f"time {report.seconds / 3600:.1f} h vs fine-only {report.fine_seconds / 3600:.1f} h")
-        result = stage("verify (spliced)", lambda: verify_file(out), out_mb)
-        print(f"  verify: found={result.found} id={result.id} check={result.check}")
+        print(f"        wrote {out_mb:.1f} MB, {r['layers']} layers, {r['switches']} switches, "
+              f"print time {r['seconds'] / 3600:.1f} h vs fine-only {r['fine_seconds'] / 3600:.1f} h")
+        r = stage("verify", [out], out_mb)
+        print(f"        found={r['found']} id={r['id']:#x} check={r['check']}")
         merged = tmp / "merged.gcode"
-        stage("merge (2 passes over the fine input)", lambda: merge_file(fine, plan, merged), fine_mb)
-        result = verify_file(merged)
-        print(f"  merged verify: found={result.found} id={result.id}")
-        if not result.found:
+        stage("merge", [fine, plan_path, merged], fine_mb)
+        r = stage("verify", [merged], merged.stat().st_size / 1e6)
+        print(f"        found={r['found']} id={r['id']:#x} check={r['check']}")
+        if not r["found"]:
             return 1
     finally:
         if not args.keep:

@@ -49,8 +49,10 @@ def load_mesh(path: str | os.PathLike):
 
     path = Path(path)
     kind, compressed = _file_type(path)
-    if not path.is_file():
+    if not path.exists():
         raise LayerCodeError(f"mesh file {path} does not exist", "check the path")
+    if not path.is_file():
+        raise LayerCodeError(f"{path} is not a file", "give the path of a mesh file")
     try:
         if compressed:
             with gzip.open(path, "rb") as handle:
@@ -64,19 +66,20 @@ def load_mesh(path: str | os.PathLike):
             f"cannot read {path} as a {kind.upper()} mesh: {type(exc).__name__}: {exc}",
             "check that the file is a complete, valid mesh file",
         ) from None
-    mesh = _as_single_mesh(loaded, path)
+    mesh = _as_single_mesh(loaded, path, kind)
     if len(mesh.faces) == 0:
         raise LayerCodeError(f"{path} holds no triangles", "give a mesh with at least one face")
     return mesh
 
 
-def _as_single_mesh(loaded, path: Path):
+def _as_single_mesh(loaded, path: Path, kind: str):
     import trimesh
 
     if isinstance(loaded, trimesh.Scene):
         meshes = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh) and len(g.faces)]
         if not meshes:
-            raise LayerCodeError(f"{path} holds no triangle mesh", "give a file with a surface mesh")
+            raise LayerCodeError(f"{path} holds no triangles (the file is empty, truncated or not {kind.upper()})",
+                                 "give a complete mesh file with at least one face")
         return meshes[0] if len(meshes) == 1 else trimesh.util.concatenate(meshes)
     if not isinstance(loaded, trimesh.Trimesh):
         raise LayerCodeError(

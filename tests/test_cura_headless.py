@@ -76,7 +76,10 @@ def run_cura(home: Path, mesh: Path, out: Path, settings: dict, timeout: float =
             "--machine", "creality_ender3", "--timeout", str(timeout - 20), *extra]
     for key, value in settings.items():
         args += ["--set", f"{key}={json.dumps(value)}"]
-    done = subprocess.run(args, env=env, capture_output=True, text=True, timeout=timeout, cwd=home)
+    for attempt in range(2):  # Cura 4.13's Arcus socket has been seen to crash at start-up (SIGSEGV) once
+        done = subprocess.run(args, env=env, capture_output=True, text=True, timeout=timeout, cwd=home)
+        if done.returncode != -11 or "{" in done.stdout:
+            break
     lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
     assert lines, f"no report from Cura (exit {done.returncode}): {done.stderr[-3000:]}"
     report = json.loads(lines[-1])
@@ -148,6 +151,7 @@ def test_a_part_too_short_gets_a_message_saying_what_fits(tmp_path, package):
     shown = [m for m in report["messages"] if "short" in m]
     assert shown, report["messages"]
     assert "fits" in shown[-1] and "WITHOUT a tag" in shown[-1]
+    assert "short" in report["check_message"] and "fits" in report["check_message"]  # said when slicing ended
     assert report["written"] and tagging.MARKER not in out.read_text()
     code, result, _ = verify(out)
     assert code == 1 and not result["found"]

@@ -163,3 +163,13 @@ def test_real_motor_trace_keeps_invariants():
     assert (report.exposures, report.swaps) == (8, 3)
     assert report.max_batch <= P.BUFFER_COMMANDS
     assert report.turn_signs.count(1) >= 2 and report.turn_signs.count(-1) >= 2
+
+
+def test_real_state_machine_trace_keeps_invariants():
+    # bytes sent through the patched upstream PrintEngine and state machine
+    # (TwoTrayUT StateMachineTest): TrayIndex 0,1,-,- and a SWAPTRAY in layer 2
+    path = PATCH / "tests" / "data" / "real_statemachine_4layers.trace"
+    report = run(path.read_text())
+    assert report.ok, report.violations
+    assert (report.exposures, report.swaps) == (4, 2)
+    assert report.turn_signs == [1, -1]

@@ -95,3 +95,26 @@ def test_merge_chunks_and_refusals(tmp_path):
     with pytest.raises(LayerCodeError, match="max-flow"):
         merge_file(fine, plan_for("shape:box-20"), tmp_path / "x.gcode", max_flow=-1)
     assert not (tmp_path / "x.gcode").exists()
+
+
+def test_white_first_and_last_coding_layers(tmp_path):
+    """A plan starting (and ending) white: the first layer is kept as it is, the rebuilt last
+    layer hands the end G-code the state it expects."""
+    from layercode.gcode import splice_files
+    from layercode.payload import PayloadFormat
+    from layercode.plan import Printing, make_plan
+
+    plan = make_plan(20.0, 0x33, PayloadFormat(bits=8, check="crc4"), h=0.6, printing=Printing(0.1, 3, 0.3),
+                     first_color="white")
+    assert plan.layers[0].color == "white" and plan.layers[-1].color == "white"
+    fine, coarse = pair("shape:box-20", "absolute")
+    for name, run in (("merged", lambda out: merge_file(fine, plan, out)),
+                      ("spliced", lambda out: splice_files(fine, coarse, plan, out))):
+        out = tmp_path / f"{name}.gcode"
+        run(out)
+        r = replay(out)
+        assert r.problems == [], (name, r.problems[:3])
+        assert r.layers[0][1] == pytest.approx(0.3) and r.layers[1][1] == pytest.approx(0.6)
+        result = verify_file(out)
+        assert result.found and result.id == 0x33, name
+        assert result.coding_layers[0][1] == "coarse"

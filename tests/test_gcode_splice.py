@@ -7,7 +7,7 @@ import pytest
 from test_gcode_support import FIRST, H0, K, MODES, REAL_MESHES, pair, part_height, plan_for, replay, sliced
 
 from layercode.errors import LayerCodeError
-from layercode.gcode import open_gcode, splice_chunks, splice_files, verify_file
+from layercode.gcode import open_gcode, splice_chunks, splice_files, splice_lines, verify_file
 from layercode.gcode.engine import index_slice
 
 
@@ -96,6 +96,9 @@ def test_splice_chunks_matches_the_file(tmp_path):
 
     got = splice_chunks(chunks(fine), chunks(coarse), plan)
     assert "".join(got) == out.read_text()
+    lines = list(splice_lines(fine.read_text().splitlines(), coarse.read_text().splitlines(True), plan))
+    assert all(line.endswith("\n") and line.count("\n") == 1 for line in lines)
+    assert "".join(lines) == out.read_text()
     assert got[0].startswith(";FLAVOR:") and ";LAYERCODE:splice" in got[0]
     assert got[1].rstrip().endswith(f";LAYER_COUNT:{report.layers}")
     assert len(got) == 2 + report.layers + 1

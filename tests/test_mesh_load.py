@@ -55,7 +55,10 @@ def test_gzip_of_stl(tmp_path):
     ("junk.ply", b"this is not a ply file at all\n", "cannot read"),
     ("junk.ply.gz", b"not gzip data", "cannot read"),
     ("junk.3mf", b"PK not really a zip", "cannot read"),
-    ("empty.stl", b"", "cannot read|no triangles|no triangle mesh"),
+    ("empty.stl", b"", "cannot read|no triangles"),
+    ("zero.stl", bytes(80) + (0).to_bytes(4, "little"), "no triangles"),
+    ("truncated.stl", bytes(80) + (10).to_bytes(4, "little") + bytes(100), "cannot read|truncated"),
+    ("lines.obj", b"v 0 0 0\nv 1 0 0\nv 1 1 0\nl 1 2 3\n", "not a triangle mesh"),
 ])
 def test_bad_files_give_clear_errors(tmp_path, name, content, words):
     path = tmp_path / name
@@ -65,6 +68,12 @@ def test_bad_files_give_clear_errors(tmp_path, name, content, words):
         load_mesh(path)
     assert any(w in info.value.message for w in words.split("|")), info.value.message
     assert info.value.hint
+
+
+def test_a_folder_is_not_a_mesh(tmp_path):
+    (tmp_path / "dir.stl").mkdir()
+    with pytest.raises(LayerCodeError, match="not a file"):
+        load_mesh(tmp_path / "dir.stl")
 
 
 def test_point_cloud_is_not_a_mesh(tmp_path):

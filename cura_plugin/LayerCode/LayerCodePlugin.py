@@ -45,6 +45,7 @@ class LayerCodePlugin(Extension):
         self._backend = None
         self.last_report: Dict[str, Any] = {}  # what the last save did, for tests and the log
         self.last_coarse: List[str] = []
+        self.last_check_message = ""  # what the check at the end of Cura's slice said
 
         ContainerRegistry.getInstance().containerLoadComplete.connect(self._onContainerLoadComplete)
         self._application.globalContainerStackChanged.connect(self._onGlobalStackChanged)
@@ -104,10 +105,11 @@ class LayerCodePlugin(Extension):
         self.last_report["message"] = text
 
     def _showError(self, error: LayerCodeError, saved: bool) -> None:
-        text = error.message + (f". {error.hint}" if error.hint else "")
-        if saved:
-            text += ". The G-code was saved WITHOUT a tag."
+        text = _sentence(error.message) + (" " + _sentence(error.hint) if error.hint else "")
+        text += " The G-code was saved WITHOUT a tag." if saved else " (LayerCode checked this when slicing finished.)"
         self._show(text, "ERROR")
+        if not saved:
+            self.last_check_message = text
 
     # --- early check when Cura's slice is done ------------------------------------------------
     def _onBackendStateChange(self, state) -> None:
@@ -271,6 +273,12 @@ def _expandTokens(job, stack, global_settings: Dict[str, Any], extruders: List[D
         for settings in extruders:
             for key in EXTRUDER_GCODE_KEYS:
                 settings.pop(key, None)
+
+
+def _sentence(text: str) -> str:
+    text = text.strip()
+    text = text[:1].upper() + text[1:]
+    return text if text.endswith((".", "!", "?")) else text + "."
 
 
 class _Recorder:

@@ -69,6 +69,22 @@ def main():
     from PyQt5.QtCore import QTimer, QUrl  # the driver may use Qt; the plugin does not
     from cura.CuraApplication import CuraApplication
 
+    import socket
+
+    import UM.Backend.Backend
+
+    def free_port():
+        with socket.socket() as probe:
+            probe.bind(("127.0.0.1", 0))
+            return probe.getsockname()[1]
+
+    original_init = UM.Backend.Backend.Backend.__init__
+
+    def backend_init(self, *a, **k):  # Cura's fixed port 49674 clashes when runs follow each other
+        original_init(self, *a, **k)
+        self._port = free_port()
+
+    UM.Backend.Backend.Backend.__init__ = backend_init
     app = CuraApplication()
     report = {"phases": {}, "errors": []}
     state = {"phase": "machine", "t": time.monotonic()}
@@ -156,6 +172,7 @@ def main():
                 report["written"] = bool(writer.write(handle, None, MeshWriter.OutputMode.TextMode))
             mark("gcode_writer")
             report["plugin_report"] = dict(plugin.last_report) if plugin is not None else None
+            report["check_message"] = plugin.last_check_message if plugin is not None else None
             report["messages"] = [m.getText() for m in app.getVisibleMessages()]
             if not args.compare_coarse:
                 finish(0)
@@ -167,17 +184,18 @@ def main():
                 if int(new_state) == 3:
                     state["done_events"] += 1
 
+            state["on_state"] = on_state  # UM signals hold their slots weakly
             app.getBackend().backendStateChange.connect(on_state)
             app.getGlobalContainerStack().userChanges.setProperty("layer_height", "value", h1)
             state["phase"] = "reslice"
-            state["since"] = time.monotonic()
+            state["forced"] = time.monotonic()
         elif phase == "reslice":
             backend = app.getBackend()
             scene = app.getController().getScene()
             if not state["done_events"] or not (getattr(scene, "gcode_dict", None) or {}).get(0):
                 now = time.monotonic()
                 current = int(getattr(backend, "_backend_state", 0))
-                if (current == 1 and now - state.get("forced", 0) > 1.0) or now - state.get("forced", now) > 8.0:
+                if (current == 1 and now - state["forced"] > 1.0) or now - state["forced"] > 8.0:
                     backend.forceSlice()  # again if a settings check cancelled the last one, or it stalled
                     state["forced"] = now
                     report["reslice_forced"] = report.get("reslice_forced", 0) + 1

@@ -45,8 +45,8 @@ class Settings:
     delta: float = 0.35               # direction agreement of consecutive steps (paper's Δ)
     min_paths: int = 64               # early termination: paths before the agreement check (K)
     agree: float = 0.8                # early termination: per-bit agreement
-    max_paths: int = 3000
-    max_expansions: int = 60000
+    max_paths: int = 400 
+    max_expansions: int = 20000
     accept_starts: int = 3            # abstain with fewer independent start crossings
     accept_agreement: float = 0.7     # abstain when a bit is less certain
     accept_share: float = 0.34        # abstain when the length is not the clear favourite
@@ -80,7 +80,7 @@ def _labels_at(photo: Photo, scale: float, model, background, width_px: float | 
     mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background)
     light = segment.lightness(rgb)
     mask = segment.reject_highlights_shadows(light, mask)
-    feats = segment.colour_features(rgb, light, photo.grey, 4 * (width_px or 8.0))
+    feats = segment.colour_features(rgb, light, photo.grey, 4 * (width_px or 8.0), mask)
     if model is None:
         if mask.sum() < 50:
             return mask, None, background, None

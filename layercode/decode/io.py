@@ -83,9 +83,13 @@ def read_photo(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> Photo:
         raise LayerCodeError(f"{path}: permission denied", "make the file readable")
     if os.path.getsize(path) == 0:
         raise LayerCodeError(f"{path} is empty (0 bytes)", "give a PNG or JPEG photo")
+    saved = Image.MAX_IMAGE_PIXELS
     try:
+        # Pillow's own bomb guard would stop at open() without the size; the header's size is
+        # checked here instead, before any pixel is decoded.
+        Image.MAX_IMAGE_PIXELS = None
         with warnings.catch_warnings():
-            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             with Image.open(path) as img:
                 width, height = img.size
                 if width * height > max_pixels:
@@ -108,6 +112,8 @@ def read_photo(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> Photo:
     except (OSError, SyntaxError, ValueError, EOFError) as exc:
         raise LayerCodeError(f"{path} cannot be read: {exc}",
                              "the file is damaged or truncated; copy or export it again") from None
+    finally:
+        Image.MAX_IMAGE_PIXELS = saved
     return photo_from_array(array)
 
 

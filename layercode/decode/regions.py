@@ -208,7 +208,7 @@ def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.
     where = np.zeros((n, 2), np.int64)
     alive = np.arange(n)
     h, w = ids.shape
-    t = step
+    t = step / 2  # from a boundary midpoint, half steps land on pixel centres
     while alive.size and t <= max_len:
         pos = start[alive] + t * direction[alive]
         xi = np.rint(pos[:, 0]).astype(np.int64)
@@ -240,7 +240,9 @@ def thickness_samples(ids: np.ndarray, bnd: Boundary, max_len: float, per_segmen
     h_a, cens_a, next_a, at_a = march(ids, point, -normal, ia, max_len)
 
     def far(region, nxt, at, censored):
-        piece = np.where(censored, -1, bnd.seg_map[at[:, 0], at[:, 1]])
+        ys = np.clip(at[:, 0], 0, ids.shape[0] - 1)
+        xs = np.clip(at[:, 1], 0, ids.shape[1] - 1)
+        piece = np.where(censored, -1, bnd.seg_map[ys, xs])
         ok = piece >= 0
         pa, pb = bnd.seg_a[np.maximum(piece, 0)], bnd.seg_b[np.maximum(piece, 0)]
         match = ok & (((pa == region) & (pb == nxt)) | ((pb == region) & (pa == nxt)))

@@ -155,16 +155,22 @@ def fit_colour_model(features: np.ndarray, lightness: np.ndarray, max_samples: i
     return ColourModel(w=w, c=c, d=d, means=means)
 
 
-def colour_features(rgb: np.ndarray, light: np.ndarray, grey: bool, shading_px: float) -> np.ndarray:
+def colour_features(rgb: np.ndarray, light: np.ndarray, grey: bool, shading_px: float,
+                    mask: np.ndarray | None = None) -> np.ndarray:
     """Per-pixel features for clustering (H×W×k float32).
 
-    Every photo: lightness minus its local mean over ``shading_px`` (slow shading removed;
-    it carries the sharp detail where JPEG subsamples the chroma). Colour photos also: the
+    Every photo: lightness minus its local mean over ``shading_px`` within ``mask`` (slow
+    shading removed; it carries the sharp detail where JPEG subsamples the chroma). Colour photos also: the
     chromaticities r = R/(R+G+B) and b = B/(R+G+B), which shading (a common factor on R, G,
     B) leaves unchanged.
     """
     size = int(max(3, round(shading_px)) | 1)
-    detail = light - cv2.blur(light, (size, size))
+    if mask is None:
+        detail = light - cv2.blur(light, (size, size))
+    else:
+        m = mask.astype(np.float32)
+        local = cv2.blur(light * m, (size, size)) / np.maximum(cv2.blur(m, (size, size)), np.float32(1e-3))
+        detail = (light - local) * m
     if grey:
         return detail[..., None]
     f = rgb.astype(np.float32)

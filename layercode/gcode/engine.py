@@ -104,6 +104,7 @@ def index_slice(stream: GcodeStream, keep_states=None) -> SliceIndex:
         idx.last_layer_lines = len(layer.lines)
     if not idx.z:
         raise LayerCodeError(f"{stream.name} holds no layers")
+    idx.end_states[len(idx.z) - 1] = layer.end
     idx.learned = stream.learned
     return idx
 
@@ -311,6 +312,14 @@ def emit(items: list, open_source: Callable[[str], GcodeStream], indexes: dict, 
             yield "layer", out
             layer = next_layer
             continue
+        if nxt is None and item.transform is not None:
+            # a rebuilt last layer: go back to the state the source's end G-code expects
+            final = indexes[item.source].end_states[len(indexes[item.source].z) - 1]
+            lines, seconds = switch_lines(body_state(item, layer), final, settings, keep_higher_z=True)
+            out.extend(lines)
+            elapsed += seconds
+            if cura:
+                out.append(f";TIME_ELAPSED:{elapsed:.6f}\n")
         yield "layer", out
         if nxt is not None:
             layer = fetch(nxt)

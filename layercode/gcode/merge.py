@@ -65,6 +65,7 @@ def pick_fine_layers(fine_tops: list, plan, h0: float, k: int) -> list:
             top = cur + h1
             middle = top - h1 / 2
             best = None
+            first = i
             while i < n and fine_tops[i] <= top + Z_TOL:
                 centre = fine_tops[i] - h0 / 2
                 if best is None or abs(centre - middle) < abs(fine_tops[best] - h0 / 2 - middle) - 1e-9:
@@ -72,7 +73,11 @@ def pick_fine_layers(fine_tops: list, plan, h0: float, k: int) -> list:
                 i += 1
             if best is None:
                 raise LayerCodeError(f"no fine layer between {cur:.3f} and {top:.3f} mm")
-            items.append(("coarse", best, top))
+            bottom = fine_tops[first - 1] if first > 0 else 0.0
+            if i - first == 1 and abs(fine_tops[best] - bottom - h1) <= Z_TOL:
+                items.append(("fine", best, None))  # already a coarse-thick layer (a first layer of h1)
+            else:
+                items.append(("coarse", best, top))
             cur = top
     return items
 
@@ -224,6 +229,7 @@ def _keep_for_merge(plan, z_offset: float):
     p = plan.printing
     if p is not None:
         h0, h1 = p.h0, p.h1
+        tops.append(p.first_layer)
         for ci, coding in enumerate(plan.layers):
             if coding.color != "white":
                 continue

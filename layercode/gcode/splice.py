@@ -10,7 +10,6 @@ extruding, from the last extrusion of one slice into the exact state the other s
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Iterable, Iterator
@@ -257,9 +256,6 @@ def write_blocks(output, blocks) -> None:
 def splice_files(fine, coarse, plan, output, *, z_offset: float = 0.0) -> SpliceReport:
     """Splice two G-code files into ``output`` (written atomically; nothing left on error)."""
     check_not_input(output, fine, coarse)
-    for path in (fine, coarse):
-        if os.path.exists(output) and os.path.exists(path) and os.path.samefile(output, path):
-            raise LayerCodeError(f"output {output} is an input", "choose another output path")
     report, blocks = splice_blocks(lambda **kw: open_gcode(fine, **kw), lambda **kw: open_gcode(coarse, **kw),
                                    plan, z_offset)
     write_blocks(output, blocks)

@@ -15,7 +15,7 @@ import numpy as np
 
 from layercode.errors import LayerCodeError
 from layercode.mesh import axis_index
-from layercode.render.camera import Camera, frame_camera, pixel_rays
+from layercode.render.camera import Camera, frame_camera, pixel_rays, project
 from layercode.render.post import finish_image
 from layercode.render.shade import Lighting, blinn_phong, light_vector, parse_color, srgb_to_linear
 from layercode.render.trace import tracer_for
@@ -105,9 +105,9 @@ class _Scene:
             # faces turned away from the light are dark through n·l already; no ray from them
             # (it would hit its own face and put a faceted edge on smooth terminators)
             facing = np.flatnonzero(face_normal @ self.light > 0)
-            shadow_origins = points[facing] + self.offset * face_normal[facing] + self.tracer.origin
+            shadow_origins = points[facing] + self.offset * face_normal[facing]
             shadow_dirs = np.broadcast_to(self.light, shadow_origins.shape)
-            visible[facing] = ~self.tracer.occluded(shadow_origins, shadow_dirs)
+            visible[facing] = ~self.tracer.occluded(shadow_origins, shadow_dirs, local=True)
         target = rows_hit + part.start
         rgb[target] = blinn_phong(self.albedo[index], normal, d, visible, self.light, self.lighting)
         band[target] = index
@@ -130,6 +130,22 @@ def _edge_pixels(band, lit, depth, normal, focal_px) -> np.ndarray:
         flags[lo] |= differ
         flags[hi] |= differ
     return flags
+
+
+def _object_window(camera: Camera, mesh):
+    """(rows, cols) slices of the pixels the mesh can cover, None if none; the whole image if
+    part of the mesh is behind the camera."""
+    rel = np.asarray(mesh.vertices, float) - camera.position
+    if np.any(rel @ camera.forward <= 0):
+        return slice(0, camera.height), slice(0, camera.width)
+    pixels = project(camera, mesh.vertices)
+    c0, r0 = np.floor(pixels.min(axis=0)).astype(int) - 1
+    c1, r1 = np.ceil(pixels.max(axis=0)).astype(int) + 1
+    c0, c1 = max(c0, 0), min(c1, camera.width)
+    r0, r1 = max(r0, 0), min(r1, camera.height)
+    if c0 >= c1 or r0 >= r1:
+        return None
+    return slice(r0, r1), slice(c0, c1)
 
 
 def render(mesh, edges_mm, band_colors, axis: str = "z", view: tuple[float, float] = (30.0, 15.0),
@@ -164,16 +180,23 @@ def render(mesh, edges_mm, band_colors, axis: str = "z", view: tuple[float, floa
         camera = frame_camera(np.asarray(mesh.vertices), axis, view, (width, height), fov_deg, fill)
     width, height = camera.width, camera.height
     scene = _Scene(mesh, edges, band_colors, axis, camera, lighting, smooth_angle_deg)
-    rows, cols = np.mgrid[0:height, 0:width]
-    rgb, band, lit, depth, normal = scene.shade(cols.ravel() + 0.5, rows.ravel() + 0.5)
     shape = (height, width)
-    rgb = rgb.reshape(shape + (3,))
-    alpha = (band >= 0).astype(np.float32).reshape(shape)
-    band = band.reshape(shape)
+    rgb = np.zeros(shape + (3,), np.float32)
+    band = np.full(shape, -1, np.int16)
+    lit = np.zeros(shape, bool)
+    depth = np.zeros(shape, np.float32)
+    normal = np.zeros(shape + (3,), np.float32)
+    window = _object_window(camera, mesh)
+    if window is not None:
+        rows, cols = np.mgrid[window]
+        traced = scene.shade(cols.ravel() + 0.5, rows.ravel() + 0.5)
+        for whole, part in zip((rgb, band, lit, depth, normal), traced):
+            whole[window] = part.reshape(whole[window].shape)
+    alpha = (band >= 0).astype(np.float32)
     rng = np.random.default_rng(seed)
     n = int(antialias)
     if n > 1:
-        edge = _edge_pixels(band, lit.reshape(shape), depth.reshape(shape), normal.reshape(shape + (3,)), camera.focal_px)
+        edge = _edge_pixels(band, lit, depth, normal, camera.focal_px)
         ey, ex = np.nonzero(edge)
         if len(ey):
             grid = (np.arange(n * n) % n, np.arange(n * n) // n)

@@ -64,9 +64,10 @@ class Tracer:
         result = self._scene.run(local, np.ascontiguousarray(directions, np.float32), output=1)
         return Hits(result["tfar"], result["primID"], result["u"], result["v"])
 
-    def occluded(self, origins, directions) -> np.ndarray:
-        """True where a ray from ``origins`` along ``directions`` hits the mesh."""
-        local = self._local(origins, len(directions))
+    def occluded(self, origins, directions, local: bool = False) -> np.ndarray:
+        """True where a ray from ``origins`` along ``directions`` hits the mesh; ``local``: the
+        origins are already relative to ``self.origin`` (float32)."""
+        local = np.ascontiguousarray(origins, np.float32) if local else self._local(origins, len(directions))
         return self._scene.run(local, np.ascontiguousarray(directions, np.float32), query="OCCLUDED") != MISS
 
     def shading_normals(self, hits: Hits, rows: np.ndarray) -> np.ndarray:

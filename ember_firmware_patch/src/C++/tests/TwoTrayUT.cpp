@@ -1,8 +1,9 @@
 //  File:   TwoTrayUT.cpp
 //  Tests of the two-tray patch against the real Motor, Settings,
-//  LayerSettings and CommandInterpreter.  With TWO_TRAY_TRACE set to a file
-//  name it also writes the I2C bytes of a print with tray swaps there, for
-//  the patch's motor controller simulator.
+//  LayerSettings, CommandInterpreter and printer state machine.  With
+//  TWO_TRAY_TRACE set to a file name it also writes the I2C bytes of prints
+//  with tray swaps there (and to <name>.statemachine), for the patch's motor
+//  controller simulator.
 //
 //  Part of the LayerCode two-tray patch for the Ember firmware.
 //
@@ -268,12 +269,14 @@ void StockTest()
         Fail("StockTest", "tray 1 accepted without TwoTrayPlate");
 }
 
-bool InState(PrinterStateMachine* psm, const char* name)
+bool InState(PrinterStateMachine* psm, const char* name, bool report = true)
 {
     for (PrinterStateMachine::state_iterator s = psm->state_begin();
          s != psm->state_end(); ++s)
         if (strstr(typeid(*s).name(), name) != NULL)
             return true;
+    if (!report)
+        return false;
     std::cout << "\texpected state " << name << ", in";
     for (PrinterStateMachine::state_iterator s = psm->state_begin();
          s != psm->state_end(); ++s)
@@ -330,6 +333,10 @@ void StateMachineTest()
             return Fail(test, "not exposing layer " + std::to_string(layer));
         if (TwoTray::Planner().CurrentTray() != wantTray[layer])
             return Fail(test, "wrong tray at layer " + std::to_string(layer));
+        std::ostringstream mark;
+        mark << "E " << layer << " " << wantTray[layer] << " "
+             << (layer == 1 ? 0 : SETTINGS.GetInt(LAYER_THICKNESS));
+        i2c.Note(mark.str());
         if (layer == 2)
             ((ICommandTarget*)&pe)->Handle(RequestTraySwap);
         cb->Callback(ExposureEnd, EventData(0));
@@ -350,9 +357,14 @@ void StateMachineTest()
         Exposing::ClearPendingExposureInfo();
         cb->Callback(MotorInterrupt, EventData(ok));
     }
-    if (swaps != 2 || !InState(psm, "Homing"))
-        Fail(test, "print did not end with two swaps");
+    // Homing, or GettingFeedback when smith_state says Internet connected
+    if (swaps != 2 || TwoTray::Planner().CurrentTray() != 0 ||
+        !(InState(psm, "Homing", false) || InState(psm, "GettingFeedback")))
+        Fail(test, "print did not end with two swaps, on tray 0");
     cb->Callback(MotorInterrupt, EventData(ok));
+    const char* path = getenv("TWO_TRAY_TRACE");
+    if (path)
+        std::ofstream(std::string(path) + ".statemachine") << i2c.trace.str();
     RemoveDir(dataDir);
     SETTINGS.RestoreAll();
 }

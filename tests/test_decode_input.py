@@ -1,0 +1,160 @@
+"""Bad and unusual input to ``layercode decode``: clear messages and exit codes, never a traceback."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from layercode.decode import read_photo
+from layercode.errors import LayerCodeError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_cli(*args, cwd=ROOT):
+    proc = subprocess.run([sys.executable, "-m", "layercode", "decode", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=120)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    return proc
+
+
+def _stripes() -> np.ndarray:
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_decode_synthetic import stripe_photo
+
+    img, inside, _ = stripe_photo()
+    return img, inside
+
+
+def test_missing_file(tmp_path):
+    proc = run_cli(tmp_path / "nope.png")
+    assert proc.returncode == 2
+    assert "no such file" in proc.stderr and "hint:" in proc.stderr
+
+
+def test_not_an_image(tmp_path):
+    bad = tmp_path / "notes.png"
+    bad.write_text("hello, I am not a PNG")
+    proc = run_cli(bad)
+    assert proc.returncode == 2 and "not an image" in proc.stderr
+
+
+def test_empty_file(tmp_path):
+    bad = tmp_path / "empty.jpg"
+    bad.write_bytes(b"")
+    proc = run_cli(bad)
+    assert proc.returncode == 2 and "empty" in proc.stderr
+
+
+@pytest.mark.parametrize("fmt", ["PNG", "JPEG"])
+def test_truncated_file(tmp_path, fmt):
+    img, _ = _stripes()
+    full = tmp_path / f"full.{fmt.lower()}"
+    Image.fromarray(img).save(full, fmt)
+    cut = tmp_path / f"cut.{fmt.lower()}"
+    cut.write_bytes(full.read_bytes()[: full.stat().st_size // 2])
+    proc = run_cli(cut)
+    assert proc.returncode == 2
+    assert "truncated" in proc.stderr or "cannot be read" in proc.stderr
+
+
+def test_pixel_bomb_is_refused_from_the_header(tmp_path):
+    bomb = tmp_path / "bomb.png"
+    Image.new("1", (12000, 9000)).save(bomb)  # 108 Mpx, a few kB on disk
+    assert bomb.stat().st_size < 200_000
+    proc = run_cli(bomb)
+    assert proc.returncode == 2 and "Mpx" in proc.stderr
+    with pytest.raises(LayerCodeError, match="limit"):
+        read_photo(bomb, max_pixels=50_000_000)
+
+
+def test_a_folder_is_not_an_image(tmp_path):
+    proc = run_cli(tmp_path)
+    assert proc.returncode == 2 and "folder" in proc.stderr
+
+
+@pytest.mark.parametrize("mode", ["RGB", "RGBA", "L", "I;16", "RGB16"])
+def test_unusual_modes_are_read(tmp_path, mode):
+    img, inside = _stripes()
+    path = tmp_path / f"photo_{mode.replace(';', '')}.png"
+    if mode == "RGBA":
+        Image.fromarray(np.dstack([img, (inside * 255).astype(np.uint8)]), "RGBA").save(path)
+    elif mode == "L":
+        Image.fromarray(img).convert("L").save(path)
+    elif mode == "I;16":
+        grey = np.asarray(Image.fromarray(img).convert("L")).astype(np.uint16) * 257
+        Image.fromarray(grey).save(path)
+    else:  # 16-bit RGB, written with OpenCV (Pillow cannot write it)
+        import cv2
+
+        cv2.imwrite(str(path), cv2.cvtColor(img, cv2.COLOR_RGB2BGR).astype(np.uint16) * 257)
+    photo = read_photo(path)
+    assert photo.rgb.dtype == np.uint8 and photo.rgb.shape == img.shape
+    assert (photo.alpha is not None) == (mode == "RGBA")
+    assert photo.grey == (mode in ("L", "I;16"))
+    proc = run_cli("--raw", "--bits", "24", "--json", path)
+    assert proc.returncode in (0, 1)
+    out = json.loads(proc.stdout)
+    assert out["file"] == str(path) and isinstance(out["found"], bool)
+    if mode in ("RGB", "RGBA", "RGB16"):
+        assert out["found"] and out["id"] == int("100111111010001100111110", 2)
+
+
+def test_empty_scene_is_no_tag(tmp_path):
+    path = tmp_path / "black.png"
+    Image.new("RGB", (300, 300)).save(path)
+    proc = run_cli(path)
+    assert proc.returncode == 1 and "no tag found" in proc.stdout and "empty" in proc.stdout
+
+
+def test_json_fields_and_exit_codes(tmp_path):
+    img, _ = _stripes()
+    good = tmp_path / "good.png"
+    Image.fromarray(img).save(good)
+    blank = tmp_path / "blank.png"
+    Image.new("RGB", (200, 200), (120, 60, 60)).save(blank)
+    proc = run_cli("--raw", "--bits", "24", "--json", good, blank)
+    assert proc.returncode == 1  # one image held no tag
+    lines = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert [x["file"] for x in lines] == [str(good), str(blank)]
+    first, second = lines
+    for key in ("file", "found", "bits", "id", "check", "confidence", "paths", "seconds"):
+        assert key in first and key in second
+    assert first["found"] is True and first["bits"] == "100111111010001100111110"
+    assert first["id"] == int(first["bits"], 2) and first["check"] == "none"
+    assert 0 < first["confidence"] <= 1 and first["paths"] >= 3 and first["seconds"] > 0
+    assert second["found"] is False and second["id"] is None
+    proc = run_cli("--raw", "--bits", "24", good)
+    assert proc.returncode == 0 and "id 10462014" in proc.stdout
+
+
+def test_overlay_is_written_and_inputs_are_protected(tmp_path):
+    img, _ = _stripes()
+    good = tmp_path / "good.png"
+    Image.fromarray(img).save(good)
+    out = tmp_path / "overlay.png"
+    proc = run_cli("--raw", "--bits", "24", "--overlay", out, good)
+    assert proc.returncode == 0, proc.stderr
+    picture = np.asarray(Image.open(out))
+    assert picture.shape == img.shape and not np.array_equal(picture, img)
+    before = good.read_bytes()
+    proc = run_cli("--raw", "--bits", "24", "--overlay", good, good)
+    assert proc.returncode == 2 and "same file" in proc.stderr
+    assert good.read_bytes() == before
+    assert not list(tmp_path.glob(".*.part"))
+
+
+def test_conflicting_options(tmp_path):
+    img, _ = _stripes()
+    good = tmp_path / "good.png"
+    Image.fromarray(img).save(good)
+    proc = run_cli("--raw", "--check", "crc8", good)
+    assert proc.returncode == 2 and "--raw" in proc.stderr
+    proc = run_cli("--bits", "0", good)
+    assert proc.returncode == 2 and "error:" in proc.stderr
