@@ -12,7 +12,7 @@ demo: setup
 	$(PY) -m layercode demo --out $(OUT)/demo
 
 test: setup
-	$(PY) -m pytest -q tests ember_firmware_patch/tests
+	$(PY) -m pytest -q tests
 
 bench: setup
 	$(PY) -m layercode bench

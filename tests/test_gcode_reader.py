@@ -7,7 +7,7 @@ import subprocess
 
 import pytest
 
-from test_gcode_support import CACHE, FIRST, H0, mesh, pair, sliced
+from test_gcode_support import CACHE, FIRST, H0, mesh, pair
 
 from layercode.errors import LayerCodeError
 from layercode.gcode import lines_of_chunks, open_gcode, read_layers
@@ -133,3 +133,19 @@ def test_bad_files(tmp_path):
     bad(tmp_path, "empty.gcode", "", "empty")
     bad(tmp_path, "flavour.gcode", text.replace(";FLAVOR:Marlin", ";FLAVOR:Makerbot", 1), "unknown G-code flavour")
     bad(tmp_path, "marker.gcode", text.replace(";LAYER:7\n", ";LAYER:seven\n", 1), "malformed layer marker")
+
+
+@pytest.mark.parametrize("mode", ["absolute", "relative", "zhop", "ultigcode"])
+def test_fast_and_general_interpreters_agree(mode):
+    """The fast path (X/Y/F compared as text) gives what the general interpreter gives."""
+    fine, _ = pair("shape:box-20", mode)
+    fast = list(open_gcode(fine).layers())
+    slow = list(open_gcode(fine, timing=True).layers())  # timing forces the general interpreter
+    assert len(fast) == len(slow)
+    for a, b in zip(fast, slow):
+        assert (a.z, a.body_end, a.first_extrusion, a.first_z_set) == (b.z, b.body_end, b.first_extrusion,
+                                                                       b.first_z_set)
+        assert a.extruded == pytest.approx(b.extruded, abs=1e-9)
+        for name in ("x", "y", "z", "e", "f", "retracted", "fw_retracted", "fan", "absolute_e"):
+            assert getattr(a.end, name) == pytest.approx(getattr(b.end, name), abs=1e-9), (a.index, name)
+    assert any(layer.move_time > 0 for layer in slow)

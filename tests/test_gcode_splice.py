@@ -55,6 +55,12 @@ def test_splice_every_extrusion_mode(tmp_path, mode):
     assert result.found and result.id == plan.payload["id"] and result.check == "ok"
     assert result.bits == plan.code_bits
     assert result.time_s < result.fine_time_s  # coarse layers print faster
+    if mode == "zhop":  # switches hop like the slices do: 1 mm over the travel, then down to the layer
+        lines = out.read_text().splitlines()
+        starts = [i for i, line in enumerate(lines) if "LayerCode switch: retract" in line]
+        for i in starts:
+            zs = [float(w[1:]) for line in lines[i + 1: i + 5] for w in line.split() if w.startswith("Z")]
+            assert len(zs) == 2 and zs[0] == pytest.approx(zs[1] + 1.0), lines[i: i + 5]
     if mode in ("firmware", "ultigcode", "volumetric"):
         assert "G10 ; LayerCode switch" in out.read_text()
     else:
@@ -186,3 +192,20 @@ def test_never_overwrites_an_input(tmp_path):
     with pytest.raises(LayerCodeError, match="input"):
         splice_files(copy, coarse, plan_for("shape:box-20"), copy)
     assert copy.read_bytes() == fine.read_bytes()
+
+
+def test_splice_prusaslicer_slices(tmp_path):
+    from test_gcode_support import prusa_sliced
+
+    fine, coarse = prusa_sliced("shape:box-20", H0), prusa_sliced("shape:box-20", H0 * K)
+    plan = plan_for("shape:box-20", payload_id=0x4B)
+    out = tmp_path / "prusa.gcode"
+    report = splice_files(fine, coarse, plan, out)
+    r = replay(out)
+    assert r.problems == [], r.problems[:5]
+    assert r.max_ratio <= max(replay(fine).max_ratio, replay(coarse).max_ratio) * 1.0001
+    assert r.switches == report.switches == len(plan.layers) - 1
+    result = verify_file(out)
+    assert result.found and result.id == 0x4B
+    footer = [line for line in out.read_text().splitlines() if line.startswith("; filament used [mm]")]
+    assert footer and abs(float(footer[0].split("=")[1]) - report.extruded) < 0.01

@@ -110,8 +110,9 @@ class Replay:
     def run(self, lines):
         for n, raw in enumerate(lines, 1):
             line = raw.strip()
-            if line.startswith(";LAYER:"):
-                self.layers.append([int(line[7:]), None, 0.0])
+            if line.startswith(";LAYER:") or line.startswith(";LAYER_CHANGE"):
+                number = int(line[7:]) if line.startswith(";LAYER:") else len(self.layers)
+                self.layers.append([number, None, 0.0])
                 self.in_switch = False
                 continue
             if "LayerCode switch: retract" in line:
@@ -166,6 +167,22 @@ class Replay:
         elif de > 0:
             self.retract = max(0.0, self.retract - de)
         self.x, self.y, self.z = nx, ny, nz
+
+
+@functools.lru_cache(maxsize=None)
+def prusa_sliced(mesh_name: str, layer_height: float, first_layer: float = FIRST) -> Path:
+    """A real PrusaSlicer slice (cached for the session)."""
+    if not shutil.which("prusa-slicer"):
+        pytest.skip("prusa-slicer absent")
+    import subprocess
+
+    stl = CACHE / f"{abs(hash(mesh_name))}.stl"
+    mesh(mesh_name).export(stl)
+    out = CACHE / f"{abs(hash(mesh_name))}-prusa-{layer_height}-{first_layer}.gcode"
+    subprocess.run(["prusa-slicer", "--export-gcode", "--layer-height", str(layer_height), "--first-layer-height",
+                    str(first_layer), "--fill-density", "10%", "-o", str(out), str(stl)], check=True,
+                   capture_output=True, timeout=120)
+    return out
 
 
 def replay(path) -> Replay:

@@ -186,8 +186,12 @@ class LayerCodePlugin(Extension):
         if not nodes:
             raise LayerCodeError("there is no model on the build plate to embed a tag in")
         top = max(float(vertices[:, 2].max()) for _, vertices in nodes)
+        bottom = min(float(vertices[:, 2].min()) for _, vertices in nodes)
         layer_height = float(stack.getProperty("layer_height", "value"))
         first_layer = float(stack.getProperty("layer_height_0", "value"))
+        if bottom > first_layer:
+            raise LayerCodeError(f"the model floats {bottom:.3f} mm above the build plate; the coding layers "
+                                 "are counted from the plate", "turn on 'Automatically drop models to the build plate'")
         return tagging.tag_plan(tag, top, layer_height, first_layer)
 
     # --- meshes and settings as Cura sends them to its backend ---------------------------------
@@ -216,6 +220,7 @@ class LayerCodePlugin(Extension):
             return None
 
     def _coarseSlice(self, stack, h1: float, first_layer: float, nodes) -> List[str]:
+        start = time.monotonic()
         job = self._startSliceJob()
         with _layer_height(stack, h1):
             global_settings = {key: stack.getProperty(key, "value") for key in stack.getAllKeys()}
@@ -227,10 +232,7 @@ class LayerCodePlugin(Extension):
             for node, vertices in nodes:
                 settings = {"extruder_nr": node.callDecoration("getActiveExtruderPosition") or 0}
                 if job is not None:
-                    recorder = _Recorder()
-                    job._handlePerObjectSettings(node, recorder)
-                    settings.update({s.name: s.value.decode("utf-8") if isinstance(s.value, bytes) else s.value
-                                     for s in recorder.repeated.get("settings", [])})
+                    settings.update(_perObjectSettings(job, node))
                 meshes.append((_stl(vertices), settings))
             _expandTokens(job, stack, global_settings, extruders)
         global_settings.update(layer_height=h1, layer_height_0=first_layer)
@@ -244,6 +246,7 @@ class LayerCodePlugin(Extension):
             dirs.add(path)
             dirs.add(os.path.join(os.path.dirname(path), "extruders"))
         dirs = sorted(d for d in dirs if os.path.isdir(d))
+        self.last_report["settings_s"] = round(time.monotonic() - start, 3)
         return tagging.coarse_slice(engine, definition, dirs, global_settings, extruders, meshes)
 
 
@@ -273,6 +276,18 @@ def _expandTokens(job, stack, global_settings: Dict[str, Any], extruders: List[D
         for settings in extruders:
             for key in EXTRUDER_GCODE_KEYS:
                 settings.pop(key, None)
+
+
+def _perObjectSettings(job, node) -> Dict[str, Any]:
+    """The per-object settings StartSliceJob would send for ``node`` ({} if it cannot say)."""
+    recorder = _Recorder()
+    try:
+        job._handlePerObjectSettings(node, recorder)
+    except Exception:
+        Logger.logException("w", "LayerCode: per-object settings of %s not passed on", node.getName())
+        return {}
+    return {s.name: s.value.decode("utf-8") if isinstance(s.value, bytes) else s.value
+            for s in recorder.repeated.get("settings", [])}
 
 
 def _sentence(text: str) -> str:

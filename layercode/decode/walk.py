@@ -12,6 +12,7 @@ a step that fits none (e.g. thinner than h) cuts the branch.
 
 from __future__ import annotations
 
+import math
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from typing import Callable, Iterator
@@ -202,17 +203,22 @@ def strings_in_walk(graph: Graph, walk: tuple[int, ...], rule: "StepRule", windo
     n = len(walk)
     if n < 4:
         return []
-    finite = np.isfinite(thick)
     cut = (rule.log_m + rule.log_n) / 2
-    # first guess of markers from the raw profile, then a baseline without them
-    median = np.nanmedian(thick) if finite.any() else np.nan
-    rough = finite & (thick - median >= cut - rule.log_m / 2)
-    marker = np.zeros(n, bool)
+    t = [float(v) for v in thick]
+    good = [math.isfinite(v) for v in t]
+    vals = sorted(v for v, g in zip(t, good) if g)
+    if not vals:
+        return []
+    median = vals[len(vals) // 2]
+    # first guess of markers from the raw profile, then a local baseline without them
+    usable = [g and v - median < cut - rule.log_m / 2 for v, g in zip(t, good)]
+    marker = [False] * n
     for i in range(n):
-        lo, hi = max(0, i - window), min(n, i + window + 1)
-        near = thick[lo:hi][finite[lo:hi] & ~rough[lo:hi]]
-        if len(near) >= 3 and finite[i]:
-            marker[i] = thick[i] - np.percentile(near, 25) >= cut
+        if not good[i]:
+            continue
+        near = sorted(t[j] for j in range(max(0, i - window), min(n, i + window + 1)) if usable[j])
+        if len(near) >= 3:
+            marker[i] = t[i] - near[len(near) // 4] >= cut
     out = []
     prev = -1  # the start region is the first marker
     for i in range(n):

@@ -113,8 +113,10 @@ def switch_settings(*indexes: SliceIndex) -> SwitchSettings:
     firmware = any(i.learned.firmware_retraction for i in indexes)
     main = indexes[0].learned
     length = max(i.learned.retract_length for i in indexes)
+    hop = max(i.learned.hop for i in indexes)
     return SwitchSettings(firmware=firmware, retract_length=length, retract_feed=main.retract_feed,
-                          prime_feed=main.prime_feed, travel_feed=main.travel_feed, z_feed=main.z_feed or 600.0)
+                          prime_feed=main.prime_feed, travel_feed=main.travel_feed, z_feed=main.z_feed or 600.0,
+                          hop=hop)
 
 
 @dataclass

@@ -49,9 +49,11 @@ class State:
 class Learned:
     """Retraction and travel settings seen in a file, to reuse at switches."""
 
-    __slots__ = ("retractions", "retract_feeds", "prime_feeds", "travel_feeds", "z_feed", "firmware_retraction")
+    __slots__ = ("retractions", "retract_feeds", "prime_feeds", "travel_feeds", "z_feed", "firmware_retraction",
+                 "hops")
 
     def __init__(self):
+        self.hops = {}               # Z-hop heights seen (a Z lift without X/Y while retracted)
         self.retractions = {}
         self.retract_feeds = {}
         self.prime_feeds = {}
@@ -74,6 +76,10 @@ class Learned:
     @property
     def prime_feed(self) -> float:
         return self._mode(self.prime_feeds, self.retract_feed)
+
+    @property
+    def hop(self) -> float:
+        return self._mode(self.hops, 0.0)
 
     @property
     def travel_feed(self) -> float:
@@ -162,6 +168,9 @@ def _advance_fast(lines, st: State, learned, out: ChunkStats) -> int:
                     out.first_z_set = i
                 if learned is not None and nz > z:
                     learned.z_feed = float(fs[1:]) if fs is not None else st.f
+                    if not moving and (rho > 0 or st.fw_retracted):
+                        hop = round(nz - z, 4)
+                        learned.hops[hop] = learned.hops.get(hop, 0) + 1
                 z = nz
             if ev is not None:
                 if abs_e:
@@ -274,6 +283,9 @@ def _advance_full(lines, st: State, learned, timing: bool, out: ChunkStats, begi
                         out.first_z_set = i
                     if learned is not None and nz > z:
                         learned.z_feed = f
+                        if not xy and (rho > 0 or st.fw_retracted):
+                            hop = round(nz - z, 4)
+                            learned.hops[hop] = learned.hops.get(hop, 0) + 1
                     z = nz
                 if ev is not None:
                     if abs_e:

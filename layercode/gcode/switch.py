@@ -26,12 +26,14 @@ class SwitchSettings:
     prime_feed: float = 1500.0
     travel_feed: float = 3000.0
     z_feed: float = 600.0
+    hop: float = 0.0          # Z-hop over the travel (mm), when the slices hop
 
 
 def switch_lines(a: State, b: State, s: SwitchSettings, keep_higher_z: bool = False) -> tuple[list, float]:
     """Lines taking the printer from state ``a`` to state ``b``, and their duration in seconds.
 
-    ``keep_higher_z``: when B starts below A's Z (PrusaSlicer layers open with their own Z move),
+    With ``s.hop`` the travel runs that much above the higher of both heights (as the slices'
+    own Z-hops do). ``keep_higher_z``: when B starts below A's Z (PrusaSlicer layers open with their own Z move),
     stay at A's Z instead of moving down; B's next layer lifts to its height itself.
     """
     out = []
@@ -51,13 +53,23 @@ def switch_lines(a: State, b: State, s: SwitchSettings, keep_higher_z: bool = Fa
         seconds += d * 60.0 / s.retract_feed
         rho = s.retract_length
     z = a.z
-    if b.z > z + 1e-9 or (b.z < z - 1e-9 and not keep_higher_z):
-        out.append(f"G0 F{fmt(s.z_feed, 1)} Z{fmt(b.z, 3)}\n")
-        seconds += abs(b.z - z) * 60.0 / s.z_feed
-        z = b.z
-    if b.x != a.x or b.y != a.y:
+    target = b.z if (b.z > z or not keep_higher_z) else z
+    travel = b.x != a.x or b.y != a.y
+    if s.hop > 0 and travel:
+        lift = max(z, target) + s.hop
+        out.append(f"G0 F{fmt(s.z_feed, 1)} Z{fmt(lift, 3)}\n")
+        seconds += (lift - z) * 60.0 / s.z_feed
+        z = lift
+    elif target > z + 1e-9 or target < z - 1e-9:
+        out.append(f"G0 F{fmt(s.z_feed, 1)} Z{fmt(target, 3)}\n")
+        seconds += abs(target - z) * 60.0 / s.z_feed
+        z = target
+    if travel:
         out.append(f"G0 F{fmt(s.travel_feed, 1)} X{fmt(b.x, 3)} Y{fmt(b.y, 3)}\n")
         seconds += math.hypot(b.x - a.x, b.y - a.y) * 60.0 / s.travel_feed
+    if abs(z - target) > 1e-9:
+        out.append(f"G0 F{fmt(s.z_feed, 1)} Z{fmt(target, 3)}\n")
+        seconds += abs(z - target) * 60.0 / s.z_feed
     if a.absolute_e != b.absolute_e:
         out.append("M82\n" if b.absolute_e else "M83\n")
     if b.absolute_e:
