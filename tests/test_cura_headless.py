@@ -68,12 +68,13 @@ def cura_home(tmp_path: Path, package_bytes: bytes) -> Path:
     return home
 
 
-def run_cura(home: Path, mesh: Path, out: Path, settings: dict, timeout: float = 150, *extra: str) -> dict:
+def run_cura(home: Path, mesh: Path, out: Path, settings: dict, timeout: float = 150, *extra: str,
+             machine: str = "creality_ender3") -> dict:
     env = {**os.environ, "HOME": str(home), "QT_QPA_PLATFORM": "offscreen",
            "XDG_CONFIG_HOME": str(home / ".config"), "XDG_DATA_HOME": str(home / ".local" / "share"),
            "XDG_CACHE_HOME": str(home / ".cache")}
     args = [CURA_PYTHON, str(TOOLS / "cura_headless.py"), "--mesh", str(mesh), "--out", str(out),
-            "--machine", "creality_ender3", "--timeout", str(timeout - 20), *extra]
+            "--machine", machine, "--timeout", str(timeout - 20), *extra]
     for key, value in settings.items():
         args += ["--set", f"{key}={json.dumps(value)}"]
     for attempt in range(2):  # Cura 4.13's Arcus socket has been seen to crash at start-up (SIGSEGV) once
@@ -120,16 +121,24 @@ TAG = {"layer_height": 0.1, "layercode_enabled": True, "layercode_id": 4242, "la
        "layercode_check": "crc8", "layercode_k": 3, "layercode_layout": "copies", "layercode_copies": 1}
 
 
-def test_cura_embeds_a_tag_that_verify_reads(tmp_path, package):
+@pytest.mark.parametrize("machine, flavor, user_layer_height", [("creality_ender3", "Marlin", 0.1),
+                                                                 ("ultimaker2", "UltiGCode", None)])
+def test_cura_embeds_a_tag_that_verify_reads(tmp_path, package, machine, flavor, user_layer_height):
     out = tmp_path / "tagged.gcode"
-    report = run_cura(cura_home(tmp_path, package), real_part(tmp_path), out, TAG, 150, "--compare-coarse")
+    settings = dict(TAG, layer_height=user_layer_height) if user_layer_height else \
+        {k: v for k, v in TAG.items() if k != "layer_height"}  # h0 follows the profile's layer height
+    report = run_cura(cura_home(tmp_path, package), real_part(tmp_path), out, settings, 150, "--compare-coarse",
+                      machine=machine)
+    after = report["after_save"]
+    assert after["layer_height"] == after["layer_height_before"] and after["backend_state"] == 3, after
+    assert after["user_has_layer_height"] is (user_layer_height is not None)
     assert report["plugin_loaded"] and report["settings_present"] and report["settings_visible"]
     assert report["settings"]["layercode_enabled"] is True
     assert "EmbedLayerCode" in report["post_processing_scripts"]
     plugin = report["plugin_report"]
     assert plugin.get("embedded") is True, plugin
     text = out.read_text()
-    assert text.startswith(";FLAVOR:Marlin") and ";SETTING_3 " in text  # written by Cura's GCodeWriter
+    assert text.startswith(f";FLAVOR:{flavor}") and ";SETTING_3 " in text  # written by Cura's GCodeWriter
     assert tagging.MARKER + " id=4242" in text
     code, result, stderr = verify(out)
     assert code == 0, stderr
@@ -139,7 +148,8 @@ def test_cura_embeds_a_tag_that_verify_reads(tmp_path, package):
     same = report["coarse_comparison"]
     assert same["layers"] > 50 and same["identical_layers"] == same["layers"] == same["other_layers"], same
     print(f"\ncoarse vs Cura at h1: {same}")
-    print(f"\nCura slice {report['phases']['cura_slice']} s, coarse slice {plugin['coarse_slice_s']} s, "
+    print(f"\n{machine}: Cura slice {report['phases']['cura_slice']} s, coarse slice {plugin['coarse_slice_s']} s "
+          f"(settings {plugin['settings_s']} s), "
           f"splice {plugin['splice_s']} s, total {report['total_s']} s")
 
 

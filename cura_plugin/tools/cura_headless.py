@@ -165,8 +165,14 @@ def main():
 
             plugin = PluginRegistry.getInstance().getPluginObject("LayerCode") if report.get("plugin_loaded") else None
             device = app.getOutputDeviceManager().getOutputDevice("local_file")
+            stack = app.getGlobalContainerStack()
+            before = stack.getProperty("layer_height", "value")
             app.getOutputDeviceManager().writeStarted.emit(device)
             mark("write_started_handlers")
+            report["after_save"] = {  # the plugin's evaluation at h1 must leave no trace
+                "layer_height_before": before, "layer_height": stack.getProperty("layer_height", "value"),
+                "user_has_layer_height": stack.userChanges.hasProperty("layer_height", "value"),
+                "backend_state": int(getattr(app.getBackend(), "_backend_state", 0))}
             writer = PluginRegistry.getInstance().getPluginObject("GCodeWriter")
             with open(args.out, "w", encoding="utf-8") as handle:
                 report["written"] = bool(writer.write(handle, None, MeshWriter.OutputMode.TextMode))

@@ -52,15 +52,35 @@ class SliceIndex:
 
 
 def extrusion_bbox(layer: Layer) -> tuple | None:
-    st = layer.start.copy()
+    """XY box (mm) of a layer's extruding moves (absolute positioning), or None."""
+    x, y, e = layer.start.x, layer.start.y, layer.start.e
+    absolute_e = layer.start.absolute_e
     lo_x = lo_y = float("inf")
     hi_x = hi_y = float("-inf")
     for line in layer.lines[: layer.body_end]:
-        before = (st.x, st.y, st.e)
-        advance([line], st)
-        if st.e > before[2] and (st.x, st.y) != before[:2]:
-            lo_x, hi_x = min(lo_x, st.x), max(hi_x, st.x)
-            lo_y, hi_y = min(lo_y, st.y), max(hi_y, st.y)
+        if line.startswith("M82"):
+            absolute_e = True
+        elif line.startswith("M83"):
+            absolute_e = False
+        elif line.startswith("G92"):
+            for w in line.split(";")[0].split()[1:]:
+                if w[0] == "E":
+                    e = float(w[1:])
+        elif line.startswith(("G0 ", "G1 ")):
+            nx, ny, de = x, y, 0.0
+            for w in line.split(";")[0].split()[1:]:
+                if w[0] == "X":
+                    nx = float(w[1:])
+                elif w[0] == "Y":
+                    ny = float(w[1:])
+                elif w[0] == "E":
+                    value = float(w[1:])
+                    de = value - e if absolute_e else value
+                    e = value if absolute_e else e + value
+            if de > 0 and (nx != x or ny != y):
+                lo_x, hi_x = min(lo_x, x, nx), max(hi_x, x, nx)
+                lo_y, hi_y = min(lo_y, y, ny), max(hi_y, y, ny)
+            x, y = nx, ny
     return None if lo_x == float("inf") else (lo_x, lo_y, hi_x, hi_y)
 
 
@@ -68,7 +88,8 @@ def index_slice(stream: GcodeStream, keep_states=None) -> SliceIndex:
     """First pass over a slice: refuses rafts, empty files and truncated files.
 
     ``keep_states(z)``: for layers printed at ``z`` where it is true, the states a switch needs
-    are kept, so the second pass can copy those layers without interpreting them.
+    are kept (or a string of flags: ``b`` body state, ``e`` end state, ``n`` body end index), so
+    the second pass can copy layers as text.
     """
     stream.timing = stream.info.style != "cura"
     idx = SliceIndex(stream.name, stream.info)
@@ -97,10 +118,15 @@ def index_slice(stream: GcodeStream, keep_states=None) -> SliceIndex:
             previous_time += layer.move_time
         idx.first_z_set_before_extrusion.append(
             layer.first_z_set >= 0 and (layer.first_extrusion < 0 or layer.first_z_set < layer.first_extrusion))
-        if keep_states is not None and keep_states(layer.z):
-            idx.body_states[layer.index] = layer.body_state()
-            idx.body_ends[layer.index] = layer.body_end
-            idx.end_states[layer.index] = layer.end
+        wanted = keep_states(layer.z) if keep_states is not None else ""
+        if wanted:
+            wanted = "ben" if wanted is True else wanted
+            if "b" in wanted:
+                idx.body_states[layer.index] = layer.body_state()
+            if "n" in wanted or "b" in wanted:
+                idx.body_ends[layer.index] = layer.body_end
+            if "e" in wanted:
+                idx.end_states[layer.index] = layer.end
         idx.last_layer_lines = len(layer.lines)
     if not idx.z:
         raise LayerCodeError(f"{stream.name} holds no layers")
@@ -264,7 +290,10 @@ def emit(items: list, open_source: Callable[[str], GcodeStream], indexes: dict, 
 
     first = cursor(items[0].source)
     header, start = split_header(first.stream.preamble)
-    yield "header", rewrite_header(header, totals)
+    head = rewrite_header(header, totals)
+    head.extend(totals.notes)  # no ';Generated with' line (PrusaSlicer): the notes end the header
+    totals.notes = []
+    yield "header", head
     yield "start", rewrite_header(start, totals)
     cura = first.stream.info.style == "cura"
     elapsed = 0.0

@@ -85,14 +85,15 @@ def pick_fine_layers(fine_tops: list, plan, h0: float, k: int) -> list:
 class _Thicken:
     """Rebuild a fine layer as a coarse one: Z up by ``dz``, extrusion × k, flow capped."""
 
-    def __init__(self, dz: float, k: int, max_flow: float | None, area: float):
+    def __init__(self, dz: float, k: int, max_flow: float | None, area: float, body_end: int | None = None):
         self.dz, self.k, self.max_flow, self.area = dz, k, max_flow, area
+        self.body_end = body_end  # of the fine layer, when the first pass kept it
         self.extra_seconds = 0.0
 
     def __call__(self, layer: Layer, start: State) -> Layer:
         self.extra_seconds = 0.0
-        body_end = layer.body_end
-        if body_end < 0:  # a text-only layer: find its last extrusion
+        body_end = layer.body_end if layer.body_end >= 0 else self.body_end
+        if body_end is None or body_end < 0:  # a text-only layer: find its last extrusion
             body_end = advance(layer.lines, start.copy()).last_extrusion + 1
         st = start.copy()
         x, y, z, e_in, f_in = st.x, st.y, st.z, st.e, st.f
@@ -201,7 +202,8 @@ def merge_blocks(open_fine, plan, *, z_offset: float = 0.0, max_flow: float | No
             items.append(Item("fine", index, None, fine.duration[index]))
         else:
             dz = top + z_offset - fine.z[index]
-            items.append(Item("fine", index, _Thicken(dz, p.k, max_flow, area), fine.duration[index]))
+            items.append(Item("fine", index, _Thicken(dz, p.k, max_flow, area, fine.body_ends.get(index)),
+                              fine.duration[index]))
     settings = switch_settings(fine)
     switches = sum(1 for a, b in zip(items, items[1:]) if (a.transform is None) != (b.transform is None))
     coarse = sum(1 for it in items if it.transform is not None)
@@ -226,6 +228,7 @@ def _keep_for_merge(plan, z_offset: float):
     import bisect
 
     tops = list(plan.boundaries())
+    ends, picks = [], []
     p = plan.printing
     if p is not None:
         h0, h1 = p.h0, p.h1
@@ -239,14 +242,23 @@ def _keep_for_merge(plan, z_offset: float):
                 middle = t - h1 / 2
                 candidates = [t - h1 + h0 * (j + 1) for j in range(p.k)]
                 best = min(abs(c - h0 / 2 - middle) for c in candidates)
-                tops += [c - h0 for c in candidates if abs(c - h0 / 2 - middle) <= best + 1e-9]
+                chosen = [c for c in candidates if abs(c - h0 / 2 - middle) <= best + 1e-9]
+                ends += [c - h0 for c in chosen]
+                picks += chosen
                 t += h1
     tops.sort()
+    ends.sort()
+    picks.sort()
 
-    def keep(z: float) -> bool:
+    def near(values, local):
+        i = bisect.bisect_left(values, local - Z_TOL)
+        return i < len(values) and abs(values[i] - local) <= Z_TOL
+
+    def keep(z: float):
         local = z - z_offset
-        i = bisect.bisect_left(tops, local - Z_TOL)
-        return i < len(tops) and abs(tops[i] - local) <= Z_TOL
+        if near(tops, local):
+            return True
+        return ("e" if near(ends, local) else "") + ("n" if near(picks, local) else "")
     return keep
 
 

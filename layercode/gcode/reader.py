@@ -64,6 +64,8 @@ class Layer:
 
     def body_state(self) -> State:
         """State right after the layer's last extrusion."""
+        if self.end is not None and self.body_end == len(self.lines):
+            return self.end.copy()
         st = self.start.copy()
         advance(self.lines[: self.body_end], st)
         return st

@@ -191,7 +191,8 @@ def slice_mesh(mesh, output, *, layer_height: float, first_layer: float | None =
             raise LayerCodeError(f"CuraEngine took longer than {timeout:g} s", "slice a smaller or simpler part") from None
         seconds = time.monotonic() - started
         if proc.returncode != 0:
-            tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
+            lines = proc.stderr.strip().splitlines()
+            tail = "; ".join(([l for l in lines if "[ERROR]" in l] or lines)[-3:])
             raise LayerCodeError(f"CuraEngine failed (exit {proc.returncode}): {tail}",
                                  "check the settings passed and the mesh")
         data = gcode_tmp.read_bytes() if gcode_tmp.is_file() else b""
