@@ -41,6 +41,7 @@ class Settings:
     min_stripe_px: float = 2.0        # narrower stripes at full resolution: refuse
     min_separation: float = 0.8       # colour clusters closer than this (pooled σ): no two colours
     cell_widths: float = 4.0          # boundary pieces are cut into squares of this many stripe widths
+    subpixel: bool = False            # place boundaries at the colour score's zero crossings
     per_edge: int = 16                # thickness samples per boundary piece
     delta: float = 0.35               # direction agreement of consecutive steps (paper's Δ)
     min_paths: int = 64               # early termination: paths before the agreement check (K)
@@ -83,12 +84,13 @@ def _labels_at(photo: Photo, scale: float, model, background, width_px: float | 
     feats = segment.colour_features(rgb, light, photo.grey, 4 * (width_px or 8.0), mask)
     if model is None:
         if mask.sum() < 50:
-            return mask, None, background, None
+            return mask, None, background, None, None
         model = segment.fit_colour_model(feats[mask], light[mask])
         if model is None:
-            return mask, None, background, None
-    labels = segment.label_colours(feats, model, mask, smooth=3)
-    return mask, model, background, labels
+            return mask, None, background, None, None
+    score = segment.colour_score(feats, model)
+    labels = segment.label_colours(feats, model, mask, smooth=3, score=score)
+    return mask, model, background, labels, score
 
 
 def _object_box(mask: np.ndarray, probe: float, shape: tuple[int, int], margin_px: int = 8):
@@ -137,7 +139,7 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
 
     # 1. A coarse look: colours, object, stripe width.
     probe = min(1.0, settings.probe_side_px / max(h0, w0))
-    mask, model, background, labels = _labels_at(photo, probe, None, None, None)
+    mask, model, background, labels, _ = _labels_at(photo, probe, None, None, None)
     if labels is None:
         return _no_tag("no object in the photo (empty scene)", start, stages)
     stages["colour_separation"] = round(model.d, 2)
@@ -156,7 +158,7 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     stages["scale"] = round(scale, 3)
     box = _object_box(mask, probe, (h0, w0))
     stages["box"] = list(box)
-    mask, model, background, labels = _labels_at(photo, scale, model, background, settings.target_width_px, box)
+    mask, model, background, labels, score = _labels_at(photo, scale, model, background, settings.target_width_px, box)
     width = regions.layer_width(labels)
     if not math.isfinite(width):
         return _no_tag("no stripes at the working scale", start, stages)
@@ -166,7 +168,8 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     bnd = regions.boundary(reg.ids, labels, sigma=max(1.0, width / 4), cell_px=settings.cell_widths * width)
     if bnd.segments == 0:
         return _no_tag("no boundaries between black and white regions", start, stages)
-    samples = regions.thickness_samples(reg.ids, bnd, max_len=6 * width, per_segment=settings.per_edge)
+    samples = regions.thickness_samples(reg.ids, bnd, max_len=6 * width, per_segment=settings.per_edge,
+                                        score=score if settings.subpixel else None, colour=reg.colour)
     edges = ratios.edge_table(samples, bnd.seg_a, bnd.seg_b)
     stages.update(regions=reg.count, pieces=len(edges))
     good = np.isfinite(edges.r) & (edges.n >= 3)

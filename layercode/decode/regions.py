@@ -194,13 +194,24 @@ def pick_per_group(group: np.ndarray, limit: int, seed: int = 0) -> np.ndarray:
     return np.sort(order[rank < limit])
 
 
+def _bilinear(field: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """``field`` (H×W float32) at sub-pixel positions ``pos`` (n×2 (x, y))."""
+    if len(pos) == 0:
+        return np.zeros(0, np.float32)
+    mx = np.ascontiguousarray(pos[:, 0], np.float32).reshape(1, -1)
+    my = np.ascontiguousarray(pos[:, 1], np.float32).reshape(1, -1)
+    return cv2.remap(field, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
+
+
 def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.ndarray,
-          max_len: float, step: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+          max_len: float, step: float = 1.0, score: np.ndarray | None = None,
+          sign: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Walk from ``start`` (n×2 (x, y)) along ``direction`` while inside ``region`` (n,).
 
-    Returns (length px, censored bool, region reached, pixel reached (n×2 (y, x))). Length is
-    to the middle of the last step; censored when the walk met unused pixels, the image
-    edge or ``max_len``.
+    Returns (length px, censored bool, region reached, pixel reached (n×2 (y, x))). The exit
+    lies within the last step; with a colour ``score`` field (> 0 inside when multiplied by
+    ``sign``) it is placed at the score's zero crossing (sub-pixel), else mid-step. Censored
+    when the walk met unused pixels, the image edge or ``max_len``.
     """
     n = len(start)
     length = np.full(n, np.nan, np.float32)
@@ -208,7 +219,7 @@ def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.
     where = np.zeros((n, 2), np.int64)
     alive = np.arange(n)
     h, w = ids.shape
-    t = step / 2  # from a boundary midpoint, half steps land on pixel centres
+    t = step / 2
     while alive.size and t <= max_len:
         pos = start[alive] + t * direction[alive]
         xi = np.rint(pos[:, 0]).astype(np.int64)
@@ -217,9 +228,18 @@ def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.
         value = np.zeros(alive.size, np.int32)
         value[inside] = ids[yi[inside], xi[inside]]
         done = value != region[alive]
-        length[alive[done]] = t - step / 2
-        reached[alive[done]] = value[done]
-        where[alive[done]] = np.stack([yi[done], xi[done]], 1)
+        idx = alive[done]
+        est = np.full(idx.size, t - step / 2, np.float32)
+        if score is not None and idx.size:
+            t0 = max(t - step, 0.0)
+            f1 = _bilinear(score, start[idx] + t0 * direction[idx]) * sign[idx]
+            f2 = _bilinear(score, pos[done]) * sign[idx]
+            cross = (f1 > 0) & (f2 < 0)
+            frac = np.where(cross, f1 / np.where(cross, f1 - f2, 1.0), 0.5)
+            est = np.where(cross, t0 + (t - t0) * frac, est).astype(np.float32)
+        length[idx] = est
+        reached[idx] = value[done]
+        where[idx] = np.stack([yi[done], xi[done]], 1)
         alive = alive[~done]
         t += step
     censored = reached == 0
@@ -228,16 +248,29 @@ def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.
 
 
 def thickness_samples(ids: np.ndarray, bnd: Boundary, max_len: float, per_segment: int = 32,
-                      seed: int = 0) -> Samples:
+                      seed: int = 0, score: np.ndarray | None = None,
+                      colour: np.ndarray | None = None) -> Samples:
     """Thickness of both regions at up to ``per_segment`` points of each boundary piece,
-    measured by marching along the normal (at most ``max_len`` px)."""
+    measured by marching along the normal (at most ``max_len`` px).
+
+    With the colour ``score`` field (float32 H×W, > 0 for white) and the regions' ``colour``
+    the boundary points and the exits are placed sub-pixel at the score's zero crossings."""
     keep = pick_per_group(bnd.segment, per_segment, seed)
     p, q, ia, ib = bnd.p[keep], bnd.q[keep], bnd.a[keep], bnd.b[keep]
     normal = bnd.normal[keep]
     seg = bnd.segment[keep]
     point = ((p + q)[:, ::-1] / 2.0).astype(np.float32)
-    h_b, cens_b, next_b, at_b = march(ids, point, normal, ib, max_len)
-    h_a, cens_a, next_a, at_a = march(ids, point, -normal, ia, max_len)
+    sign_a = sign_b = None
+    if score is not None and colour is not None:
+        sign_a = np.where(colour[ia] == WHITE, 1.0, -1.0).astype(np.float32)
+        sign_b = -sign_a
+        fp = score[p[:, 0], p[:, 1]] * sign_a
+        fq = score[q[:, 0], q[:, 1]] * sign_a
+        ok = (fp > 0) & (fq < 0)
+        lam = np.where(ok, fp / np.where(ok, fp - fq, 1.0), 0.5)
+        point = (p[:, ::-1] + lam[:, None] * (q - p)[:, ::-1]).astype(np.float32)
+    h_b, cens_b, next_b, at_b = march(ids, point, normal, ib, max_len, score=score, sign=sign_b)
+    h_a, cens_a, next_a, at_a = march(ids, point, -normal, ia, max_len, score=score, sign=sign_a)
 
     def far(region, nxt, at, censored):
         ys = np.clip(at[:, 0], 0, ids.shape[0] - 1)

@@ -179,14 +179,21 @@ def colour_features(rgb: np.ndarray, light: np.ndarray, grey: bool, shading_px: 
     return np.dstack([f[..., 0] * scale, f[..., 2] * scale, detail])
 
 
-def label_colours(features: np.ndarray, model: ColourModel, mask: np.ndarray, smooth: int = 3) -> np.ndarray:
-    """Black/white labels (uint8 H×W: 0 unused, 1 black, 2 white) from the colour model.
-
-    A ``smooth``×``smooth`` median filter on the binary decision removes speckle.
-    """
-    h, w = mask.shape
+def colour_score(features: np.ndarray, model: ColourModel) -> np.ndarray:
+    """The discriminant ``w·x + c`` per pixel (float32 H×W; > 0 white, < 0 black)."""
+    h, w = features.shape[:2]
     score = cv2.transform(features.astype(np.float32), model.w.astype(np.float32)[None, :]).reshape(h, w)
-    score += np.float32(model.c)
+    return score + np.float32(model.c)
+
+
+def label_colours(features: np.ndarray, model: ColourModel, mask: np.ndarray, smooth: int = 3,
+                  score: np.ndarray | None = None) -> np.ndarray:
+    """Black/white labels (uint8 H×W: 0 unused, 1 black, 2 white) from the colour model
+    (or its precomputed ``score``). A ``smooth``×``smooth`` median filter on the binary
+    decision removes speckle.
+    """
+    if score is None:
+        score = colour_score(features, model)
     white = (score > 0).astype(np.uint8)
     if smooth >= 3:
         white = cv2.medianBlur(white * 255, smooth) > 127

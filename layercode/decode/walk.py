@@ -140,34 +140,44 @@ def start_crossings(graph: Graph, rule: "StepRule") -> list[tuple[int, int]]:
 
 
 def walks_from(graph: Graph, start: int, delta: float = 0.35, max_steps: int = 80,
-               budget: list[int] | None = None) -> Iterator[tuple[int, ...]]:
-    """Maximal depth-first walks (tuples of crossings) from crossing ``start``, lazily, best
-    aligned step first. A step needs ``v_in · v_out ≥ delta`` and a measured ratio; a walk
-    ends where no step is possible or after ``max_steps``. ``budget`` is a one-element list
-    of remaining expansions shared by all walks."""
-    stack = [(start,)]
-    while stack:
-        if budget is not None:
-            if budget[0] <= 0:
-                return
-            budget[0] -= 1
-        taken = stack.pop()
-        d = taken[-1]
-        vx, vy = graph.v[d]
-        children = []
-        if len(taken) <= max_steps:
+               budget: list[int] | None = None, seed: int = 0) -> Iterator[tuple[int, ...]]:
+    """Walks (tuples of crossings) from crossing ``start``, lazily: first the greedy walk
+    (best aligned step each time), then randomised ones (a step drawn with weight ∝ its
+    alignment). A step needs ``v_in · v_out ≥ delta`` and a measured ratio and never reuses a
+    piece; a walk ends where no step is possible or after ``max_steps``. ``budget`` is a
+    one-element list of remaining steps shared by all walks."""
+    rng = np.random.default_rng(seed + start)
+    greedy = True
+    while True:
+        taken = [start]
+        used = {start >> 1}
+        while len(taken) <= max_steps:
+            if budget is not None:
+                if budget[0] <= 0:
+                    return
+                budget[0] -= 1
+            d = taken[-1]
+            vx, vy = graph.v[d]
+            options, weights = [], []
             for e in graph.links.get(d, ()):
                 align = vx * graph.v[e, 0] + vy * graph.v[e, 1]
-                if align < delta or e in taken or (e ^ 1) in taken:
+                if align < delta or (e >> 1) in used:
                     continue
                 if not (np.isfinite(graph.s[e]) or np.isfinite(graph.s_end[e])):
                     continue
-                children.append((align, taken + (e,)))
-        if not children:
-            yield taken
-            continue
-        children.sort(key=lambda c: c[0])
-        stack.extend(c[1] for c in children)
+                options.append(e)
+                weights.append(align)
+            if not options:
+                break
+            if greedy or len(options) == 1:
+                e = options[int(np.argmax(weights))]
+            else:
+                w = np.asarray(weights)
+                e = options[int(rng.choice(len(options), p=w / w.sum()))]
+            taken.append(e)
+            used.add(e >> 1)
+        yield tuple(taken)
+        greedy = False
 
 
 def layer_profile(graph: Graph, walk: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -269,11 +279,12 @@ def start_weights(paths: list[Path]) -> list[float]:
 
 def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, accept: Callable[[int], bool],
                   delta: float = 0.35, max_pairs: int = 130, min_paths: int = 64, agree: float = 0.8,
-                  min_starts: int = 3, max_paths: int = 2000,
+                  min_starts: int = 3, max_paths: int = 2000, max_tries: int = 8,
                   max_expansions: int = 40000) -> tuple[dict[int, list[Path]], int]:
     """Walk from every start crossing in turn (round robin), cut each walk into the strings
     between its markers and group the framed strings by data length (only lengths
-    ``accept`` allows). A string seen before (same crossings) is not counted again.
+    ``accept`` allows). A string seen before (same crossings) is not counted again; each
+    start gets at most ``max_tries`` walks.
 
     Early termination: once ``min_paths`` strings of one length from ``min_starts`` distinct
     starts are in and every bit agrees at ``agree`` or more, stop. Returns (paths by length,
@@ -281,6 +292,7 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
     """
     budget = [max_expansions]
     walks = [walks_from(graph, d, delta, 2 * max_pairs + 8, budget) for d, _ in starts]
+    tries = {id(w): 0 for w in walks}
     groups: dict[int, list[Path]] = defaultdict(list)
     seen: set[tuple[int, ...]] = set()
     examined = 0
@@ -291,7 +303,9 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
             taken = next(w, None)
             if taken is None:
                 continue
-            alive.append(w)
+            tries[id(w)] += 1
+            if tries[id(w)] < max_tries:
+                alive.append(w)
             examined += 1
             for crossings, bits in strings_in_walk(graph, taken, rule):
                 if crossings in seen:
