@@ -18,6 +18,8 @@ DEFAULT_N = 4.0
 
 def check_parameters(M: float, N: float) -> None:
     """Refuse ratios the scheme cannot work with."""
+    if not (math.isfinite(M) and math.isfinite(N)):
+        raise LayerCodeError(f"M and N must be finite numbers (got M = {M}, N = {N})", "the paper uses M = 2, N = 4")
     if not M > 1.0:
         raise LayerCodeError(f"M must be greater than 1 (got {M})", "the paper uses M = 2")
     if not N > M:

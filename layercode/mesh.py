@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import gzip
+import io
 import os
 from pathlib import Path
 
@@ -15,6 +16,7 @@ from layercode.errors import LayerCodeError
 AXES = ("x", "y", "z")
 MESH_SUFFIXES = ("stl", "obj", "ply", "off", "3mf", "glb", "gltf")
 SHAPE_PREFIX = "shape:"
+TEXT_KINDS = ("stl", "obj", "off")  # STL may be text or binary
 
 
 def axis_index(axis: str) -> int:
@@ -53,12 +55,16 @@ def load_mesh(path: str | os.PathLike):
         raise LayerCodeError(f"mesh file {path} does not exist", "check the path")
     if not path.is_file():
         raise LayerCodeError(f"{path} is not a file", "give the path of a mesh file")
+    if path.stat().st_size == 0:
+        raise LayerCodeError(f"mesh file {path} is empty (0 bytes)", "export or copy the mesh again")
+    source = str(path)
+    if compressed or kind in TEXT_KINDS:
+        data = _read_data(path, compressed)
+        checked = _checked_data(path, kind, data)
+        if compressed or checked is not data:
+            source = io.BytesIO(checked)
     try:
-        if compressed:
-            with gzip.open(path, "rb") as handle:
-                loaded = trimesh.load(handle, file_type=kind, process=True)
-        else:
-            loaded = trimesh.load(str(path), file_type=kind, process=True)
+        loaded = trimesh.load(source, file_type=kind, process=True)
     except LayerCodeError:
         raise
     except Exception as exc:  # trimesh raises many different types on bad input
@@ -70,6 +76,55 @@ def load_mesh(path: str | os.PathLike):
     if len(mesh.faces) == 0:
         raise LayerCodeError(f"{path} holds no triangles", "give a mesh with at least one face")
     return mesh
+
+
+def _read_data(path: Path, compressed: bool) -> bytes:
+    try:
+        if not compressed:
+            return path.read_bytes()
+        with gzip.open(path, "rb") as handle:
+            data = handle.read()
+    except OSError as exc:  # gzip.BadGzipFile is an OSError
+        raise LayerCodeError(f"cannot read {path}: {exc.strerror or exc}",
+                             "the file is damaged or not gzip-compressed; copy or export it again") from None
+    except EOFError:
+        raise LayerCodeError(f"{path} is truncated (the gzip stream ends early)", "copy or download it again") from None
+    if not data:
+        raise LayerCodeError(f"{path} holds an empty mesh file", "export or copy the mesh again")
+    return data
+
+
+def _is_binary_stl(data: bytes) -> bool:
+    return len(data) >= 84 and 84 + 50 * int.from_bytes(data[80:84], "little") == len(data)
+
+
+def _checked_data(path: Path, kind: str, data: bytes) -> bytes:
+    """``data`` as trimesh can read it: a binary STL as is, text formats as UTF-8.
+
+    Refuses an STL that is neither binary (length matching its triangle count) nor text,
+    and binary junk named like a text format; text in another 8-bit encoding is recoded.
+    """
+    if kind == "stl" and _is_binary_stl(data):
+        return data
+    if kind == "stl" and not data.lstrip()[:5].lower() == b"solid":
+        count = int.from_bytes(data[80:84], "little") if len(data) >= 84 else None
+        binary = (f"its header announces {count} triangles ({84 + 50 * count} bytes) but it has {len(data)} bytes"
+                  if count is not None else f"it has only {len(data)} bytes, less than a binary STL header")
+        raise LayerCodeError(
+            f"{path} is not a readable STL file: not binary STL ({binary}) and not ASCII STL "
+            "(which starts with 'solid')",
+            "the file is truncated or of another type; export or download it again",
+        )
+    if kind not in TEXT_KINDS:
+        return data
+    try:
+        data.decode("utf-8")
+        return data
+    except UnicodeDecodeError:
+        if b"\0" in data:
+            raise LayerCodeError(f"{path} holds binary data, not {kind.upper()} text",
+                                 "check the file type; export or download it again") from None
+        return data.decode("latin-1").encode("utf-8")
 
 
 def _as_single_mesh(loaded, path: Path, kind: str):

@@ -19,6 +19,7 @@ from layercode.errors import LayerCodeError
 
 CRC_POLYS = {"crc4": (4, 0x3), "crc8": (8, 0x07), "crc16": (16, 0x1021)}
 CHECKS = ("none", *CRC_POLYS)
+MAX_ID_BITS = 128  # far beyond what fits on a part; keeps typos like --bits 240000 cheap
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,9 @@ class PayloadFormat:
     def __post_init__(self):
         if not isinstance(self.bits, int) or self.bits < 1:
             raise LayerCodeError(f"the ID needs at least 1 bit (got {self.bits})")
+        if self.bits > MAX_ID_BITS:
+            raise LayerCodeError(f"{self.bits} ID bits is more than a printed tag can hold (at most {MAX_ID_BITS})",
+                                 "24 bits give 16.7 million IDs; e.g. --bits 24")
         if self.check not in CHECKS:
             raise LayerCodeError(f"unknown check {self.check!r}", f"use one of {', '.join(CHECKS)}")
         if self.ecc_symbols < 0 or self.ecc_symbols % 2:

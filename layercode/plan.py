@@ -23,6 +23,7 @@ VERSION = 1
 AXES = ("x", "y", "z")
 COLORS = ("black", "white")
 GRID_TOL = 1e-6  # mm
+MIN_H_MM = 0.01  # no printer prints layers thinner than 10 µm
 
 
 @dataclass(frozen=True)
@@ -121,7 +122,8 @@ class LayerPlan:
             raise LayerCodeError("not a LayerCode plan (no \"format\": \"layercode-plan\")",
                                  "make one with `layercode plan MESH --id N --json` or `layercode encode`")
         if data.get("version") != VERSION:
-            raise LayerCodeError(f"plan version {data.get('version')} is not supported (this is version {VERSION})")
+            raise LayerCodeError(f"plan version {data.get('version')} is not supported (this is version {VERSION})",
+                                 "make the plan again with this version of layercode")
         try:
             printing = Printing(**data["printing"]) if data.get("printing") else None
             layers = [CodingLayer(**layer) for layer in data["layers"]]
@@ -132,7 +134,8 @@ class LayerPlan:
                 first_color=data["first_color"], layers=layers, printing=printing,
             )
         except (KeyError, TypeError, ValueError) as exc:
-            raise LayerCodeError(f"the plan is incomplete or malformed ({exc})") from None
+            raise LayerCodeError(f"the plan is incomplete or malformed ({type(exc).__name__}: {exc})",
+                                 "make it again with `layercode plan MESH --id N -o PLAN.json`") from None
         validate(plan)
         return plan
 
@@ -141,19 +144,30 @@ class LayerPlan:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
-            raise LayerCodeError(f"the plan is not valid JSON ({exc})") from None
+            raise LayerCodeError(f"the plan is not valid JSON ({exc})",
+                                 "give a plan written by `layercode plan … -o PLAN.json` or `layercode encode`") from None
         return cls.from_dict(data)
 
     @classmethod
     def load(cls, path) -> "LayerPlan":
+        hint = "give a plan written by `layercode plan … -o PLAN.json` or `layercode encode`"
         try:
             with open(path, encoding="utf-8") as handle:
                 text = handle.read()
+        except FileNotFoundError:
+            raise LayerCodeError(f"plan file {path} does not exist", "check the path") from None
+        except IsADirectoryError:
+            raise LayerCodeError(f"plan {path} is a folder, not a file", hint) from None
         except OSError as exc:
-            raise LayerCodeError(f"cannot read plan {path}: {exc.strerror}") from None
+            raise LayerCodeError(f"cannot read plan {path}: {exc.strerror}", hint) from None
         except UnicodeDecodeError:
-            raise LayerCodeError(f"plan {path} is not a text file") from None
-        return cls.from_json(text)
+            raise LayerCodeError(f"plan {path} is not a text file (binary data)", hint) from None
+        if not text.strip():
+            raise LayerCodeError(f"plan {path} is empty", hint)
+        try:
+            return cls.from_json(text)
+        except LayerCodeError as exc:
+            raise LayerCodeError(f"plan {path}: {exc.message}", exc.hint) from None
 
 
 def validate(plan: LayerPlan) -> None:
@@ -219,15 +233,18 @@ def make_plan(
         raise LayerCodeError(f"unknown axis {axis!r}", "use x, y or z")
     if first_color not in COLORS:
         raise LayerCodeError(f"first colour must be black or white (got {first_color!r})")
-    if not height_mm > 0:
-        raise LayerCodeError(f"the part has no extent along {axis} ({height_mm} mm)")
+    if not (height_mm > 0 and math.isfinite(height_mm)):
+        raise LayerCodeError(f"the part has no finite extent along {axis} ({height_mm} mm)",
+                             "check the mesh: it must have a size along the print axis")
     if (h is None) == (copies is None):
         raise LayerCodeError("give either h or a number of copies")
     quantum = None
     if printing:
-        if printing.h0 <= 0 or printing.k < 2 or printing.first_layer <= 0:
+        if not (MIN_H_MM <= printing.h0 < math.inf and printing.k >= 2 and 0 < printing.first_layer < math.inf):
             raise LayerCodeError(
-                f"printing heights must be positive with k ≥ 2 (got h0 = {printing.h0}, k = {printing.k})")
+                f"printing heights must be finite with h0 ≥ {MIN_H_MM} mm, k ≥ 2 and a positive first layer "
+                f"(got h0 = {printing.h0}, k = {printing.k}, first layer {printing.first_layer})",
+                "e.g. h0 = 0.1 mm, k = 3, first layer 0.3 mm")
         anchor_mm = printing.first_layer
         quantum = printing.h1
     code_bits = encode_payload(payload_id, fmt)
@@ -236,16 +253,26 @@ def make_plan(
     usable = height_mm - anchor_mm
     if copies is not None:
         if copies < 1:
-            raise LayerCodeError(f"copies must be at least 1 (got {copies})")
+            raise LayerCodeError(f"copies must be at least 1 (got {copies})", "e.g. --copies 2")
         h = usable / (copies * unit_per_copy + N)
         if quantum:
             h = math.floor(h / quantum + 1e-9) * quantum
         if h <= 0 or usable <= 0:
             raise _shortfall(height_mm, copies * unit_per_copy + N, quantum or h or 1.0, len(code_bits),
                              M, N, anchor_mm, quantum)
+        if h < MIN_H_MM:
+            fit = max(0, math.floor((usable / MIN_H_MM - N) / unit_per_copy + 1e-9))
+            raise LayerCodeError(
+                f"{copies} copies of this {len(code_bits)}-bit tag need coding layers of h = {h * 1000:.3g} µm, "
+                f"thinner than any printer's layers (at least {MIN_H_MM} mm)",
+                f"at most {fit} copies fit this {height_mm:.3f} mm part" if fit else
+                "the part is too short for this tag; use fewer ID bits or a taller part")
     else:
-        if h <= 0:
-            raise LayerCodeError(f"h must be positive (got {h})")
+        if not (h > 0 and math.isfinite(h)):
+            raise LayerCodeError(f"h must be a positive number of mm (got {h})", "e.g. --h 0.4")
+        if h < MIN_H_MM:
+            raise LayerCodeError(f"h = {h:g} mm is thinner than any printer's layers (at least {MIN_H_MM} mm)",
+                                 "give a larger h, or --copies to let h follow from the part's height")
         if quantum:
             ratio = h / quantum
             if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:

@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -77,14 +78,14 @@ def printing_from_args(args):
     """The layer-height method's Printing(h0, k, first layer), checked."""
     from layercode.plan import Printing
 
-    if not args.h0 > 0:
-        raise LayerCodeError(f"--h0 must be positive (got {args.h0})", "e.g. --h0 0.1")
+    if not 0 < args.h0 < math.inf:
+        raise LayerCodeError(f"--h0 must be a positive number of mm (got {args.h0})", "e.g. --h0 0.1")
     if args.k < 2:
         raise LayerCodeError(f"--k must be a whole number ≥ 2 (got {args.k})",
                              "white layers are k times as thick as black ones; e.g. --k 3")
     first = args.first_layer if args.first_layer is not None else args.h0 * args.k
-    if not first > 0:
-        raise LayerCodeError(f"--first-layer must be positive (got {first})")
+    if not 0 < first < math.inf:
+        raise LayerCodeError(f"--first-layer must be a positive number of mm (got {first})", "e.g. --first-layer 0.3")
     for name, value in (("M", args.M), ("N", args.N)):
         if abs(value - round(value)) > 1e-9:
             raise LayerCodeError(f"-{name} {value:g} is not a whole number",
@@ -106,11 +107,12 @@ def two_color_plan(args, height: float):
         if args.first_layer is not None:
             raise LayerCodeError("--first-layer needs --layer-height with --method two-color")
         return plan_from_args(args, height)
-    if not args.layer_height > 0:
-        raise LayerCodeError(f"--layer-height must be positive (got {args.layer_height})")
+    if not 0 < args.layer_height < math.inf:
+        raise LayerCodeError(f"--layer-height must be a positive number of mm (got {args.layer_height})",
+                             "e.g. --layer-height 0.2")
     first = args.first_layer if args.first_layer is not None else args.layer_height
-    if not first > 0:
-        raise LayerCodeError(f"--first-layer must be positive (got {first})")
+    if not 0 < first < math.inf:
+        raise LayerCodeError(f"--first-layer must be a positive number of mm (got {first})", "e.g. --first-layer 0.3")
     if args.h is not None and abs(args.h / args.layer_height - round(args.h / args.layer_height)) > 1e-6:
         raise LayerCodeError(f"--h {args.h:g} is not a multiple of --layer-height {args.layer_height:g}",
                              f"try --h {max(1, round(args.h / args.layer_height)) * args.layer_height:g}, "

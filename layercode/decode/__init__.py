@@ -36,7 +36,7 @@ class Settings:
     """Tunable constants of the decoder (units in the names; ``_px`` at the working scale)."""
 
     probe_side_px: int = 512          # long side of the first, coarse look
-    target_width_px: float = 12.0     # mean stripe width wanted at the working scale
+    target_width_px: float = 9.0     # mean stripe width wanted at the working scale
     max_upscale: float = 4.0
     min_stripe_px: float = 2.0        # narrower stripes at full resolution: refuse
     min_separation: float = 0.8       # colour clusters closer than this (pooled σ): no two colours
@@ -168,7 +168,7 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     bnd = regions.boundary(reg.ids, labels, sigma=max(1.0, width / 4), cell_px=settings.cell_widths * width)
     if bnd.segments == 0:
         return _no_tag("no boundaries between black and white regions", start, stages)
-    samples = regions.thickness_samples(reg.ids, bnd, max_len=6 * width, per_segment=settings.per_edge,
+    samples = regions.thickness_samples(reg.ids, bnd, max_len=5 * width, per_segment=settings.per_edge,
                                         score=score if settings.subpixel else None, colour=reg.colour)
     edges = ratios.edge_table(samples, bnd.seg_a, bnd.seg_b)
     stages.update(regions=reg.count, pieces=len(edges))
@@ -222,7 +222,8 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
         detail["paths"] = v.paths
     result = DecodeResult(False, bits=v.bits, id=payload.id, check=payload.check, confidence=conf,
                           paths=v.count, format=fmt.to_dict(), stages=stages, detail=detail)
-    stages.update(min_agreement=round(v.min_agreement, 3), share=round(share, 3), vote_starts=v.starts)
+    stages.update(min_agreement=round(v.min_agreement, 3), share=round(share, 3), vote_starts=v.starts,
+                  exact_starts=v.exact)
     reasons = []
     if payload.check == "failed":
         reasons.append("the check bits do not match")

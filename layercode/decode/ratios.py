@@ -96,10 +96,10 @@ class Mixture:
         return float(np.exp(self.log_m))
 
 
-def fit_log_m(values: np.ndarray, weights: np.ndarray | None = None, iterations: int = 60) -> Mixture | None:
+def fit_log_m(values: np.ndarray, weights: np.ndarray | None = None, iterations: int = 40) -> Mixture | None:
     """Maximum-likelihood fit of the |log ratio| mixture (no prior on M).
 
-    Several starts for log M between 0.2 and 1.2 are tried and the best likelihood is kept.
+    Several starts for log M between 0.3 and 1.1 are tried and the best likelihood is kept.
     A uniform outlier component absorbs markers and gross errors. None with < 8 values.
     """
     x = np.abs(np.asarray(values, np.float64))
@@ -110,7 +110,7 @@ def fit_log_m(values: np.ndarray, weights: np.ndarray | None = None, iterations:
         return None
     top = max(float(x.max()), 1e-3)
     best = None
-    for start in (0.25, 0.4, 0.55, 0.7, 0.9, 1.1):
+    for start in (0.3, 0.55, 0.8, 1.1):
         mu, s0, s1, pi = start, start / 4, start / 4, np.array([0.45, 0.45, 0.1])
         for _ in range(iterations):
             p0 = pi[0] * 2 * np.exp(-0.5 * (x / s0) ** 2) / (s0 * np.sqrt(2 * np.pi))

@@ -128,7 +128,7 @@ def fit_two_gaussians(x: np.ndarray, iterations: int = 30, seed: int = 0) -> tup
     return weights, means, covs
 
 
-def fit_colour_model(features: np.ndarray, lightness: np.ndarray, max_samples: int = 4000,
+def fit_colour_model(features: np.ndarray, lightness: np.ndarray, max_samples: int = 2500,
                      seed: int = 0) -> ColourModel | None:
     """Fit the two colour clusters on a sample of object pixels.
 

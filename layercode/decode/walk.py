@@ -46,6 +46,14 @@ class Graph:
     v: np.ndarray
     x: np.ndarray
     y: np.ndarray
+    _lists: tuple | None = None
+
+    def lists(self) -> tuple[list[float], list[float], list[bool]]:
+        """(vx, vy, steppable) as Python lists, for the walks' inner loop."""
+        if self._lists is None:
+            usable = np.isfinite(self.s) | np.isfinite(self.s_end)
+            self._lists = (self.v[:, 0].tolist(), self.v[:, 1].tolist(), usable.tolist())
+        return self._lists
 
 
 def build_graph(edges: Edges, samples, min_share: float = 0.2, min_count: int = 2) -> Graph:
@@ -147,6 +155,8 @@ def walks_from(graph: Graph, start: int, delta: float = 0.35, max_steps: int = 8
     piece; a walk ends where no step is possible or after ``max_steps``. ``budget`` is a
     one-element list of remaining steps shared by all walks."""
     rng = np.random.default_rng(seed + start)
+    vx_all, vy_all, usable = graph.lists()
+    links = graph.links
     greedy = True
     while True:
         taken = [start]
@@ -157,23 +167,27 @@ def walks_from(graph: Graph, start: int, delta: float = 0.35, max_steps: int = 8
                     return
                 budget[0] -= 1
             d = taken[-1]
-            vx, vy = graph.v[d]
+            vx, vy = vx_all[d], vy_all[d]
             options, weights = [], []
-            for e in graph.links.get(d, ()):
-                align = vx * graph.v[e, 0] + vy * graph.v[e, 1]
-                if align < delta or (e >> 1) in used:
-                    continue
-                if not (np.isfinite(graph.s[e]) or np.isfinite(graph.s_end[e])):
+            for e in links.get(d, ()):
+                align = vx * vx_all[e] + vy * vy_all[e]
+                if align < delta or (e >> 1) in used or not usable[e]:
                     continue
                 options.append(e)
                 weights.append(align)
             if not options:
                 break
             if greedy or len(options) == 1:
-                e = options[int(np.argmax(weights))]
+                e = options[weights.index(max(weights))]
             else:
-                w = np.asarray(weights)
-                e = options[int(rng.choice(len(options), p=w / w.sum()))]
+                total = sum(weights)
+                pick, acc = rng.random() * total, 0.0
+                e = options[-1]
+                for option, weight in zip(options, weights):
+                    acc += weight
+                    if acc >= pick:
+                        e = option
+                        break
             taken.append(e)
             used.add(e >> 1)
         yield tuple(taken)
@@ -246,7 +260,8 @@ def strings_in_walk(graph: Graph, walk: tuple[int, ...], rule: "StepRule", windo
 class Vote:
     """Bitwise majority over the data strings of one length: ``bits``, per-bit
     ``agreement`` (weighted share of the majority), ``count`` (paths), ``starts`` (distinct
-    start crossings: the independent evidence) and the ``paths``.
+    start crossings: the independent evidence), ``exact`` (starts with a string equal to
+    the voted bits) and the ``paths``.
 
     Each start crossing carries weight 1 shared by its paths, so one well-connected start
     cannot outvote the others.
@@ -256,6 +271,7 @@ class Vote:
     agreement: list[float]
     count: int
     starts: int
+    exact: int = 0
     paths: list[Path] = field(default_factory=list)
 
     @property
@@ -331,7 +347,8 @@ def vote(paths: list[Path]) -> Vote:
     """Start-weighted bitwise majority vote over paths that all give the same data length."""
     strings = [p.data_bits for p in paths]
     bits, agreement = majority(strings, start_weights(paths))
-    return Vote(bits, agreement, len(paths), len({p.start for p in paths}), list(paths))
+    exact = len({p.start for p, data in zip(paths, strings) if data == bits})
+    return Vote(bits, agreement, len(paths), len({p.start for p in paths}), exact, list(paths))
 
 
 def length_counts(groups: dict[int, list[Path]]) -> Counter:

@@ -38,12 +38,14 @@ def ember_plan(height_mm: float, payload_id: int, fmt, layer_um: int, *, h=None,
 
     t = layer_um / 1000.0
     if h is not None:
+        if not 0 < h < math.inf:
+            raise LayerCodeError(f"h must be a positive number of mm (got {h})", f"e.g. --h {4 * t:g}")
         if abs(h / t - round(h / t)) > 1e-6:
             raise LayerCodeError(f"h = {h} mm is not a whole number of {layer_um} µm layers",
                                  f"try h = {max(1, round(h / t)) * t:.4g} mm")
         return make_plan(height_mm, payload_id, fmt, h=h, M=M, N=N, axis=axis, first_color="white")
     last = None
-    for n in ([copies] if copies else [3, 2, 1]):
+    for n in ([copies] if copies is not None else [3, 2, 1]):
         plan = make_plan(height_mm, payload_id, fmt, copies=n, M=M, N=N, axis=axis, first_color="white")
         h_grid = math.floor(plan.h_mm / t + 1e-9) * t
         if h_grid >= t:
