@@ -86,11 +86,16 @@ def build(out_dir, p=None, tp=None, hp=None) -> dict:
 
     p = p or PlateParams()
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise LayerCodeError(f"--out {out} is a file, not a folder", "give a folder (it is created if missing)")
     plate, parts, report = analyse(p, tp, hp)
     ops = operations(p)
     facts = {"inside_radii": report["inside_radii"], "min_wall": report["min_wall"]["wall"],
              "mass_kg": report["bending"]["plate_mass_kg"], "deflection_mm": report["bending"]["deflection_tray0_mm"]}
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise LayerCodeError(f"cannot create the folder {out}: {exc.strerror}", "give another --out folder") from None
     staging = Path(tempfile.mkdtemp(prefix=".cad-build.", dir=out))
     try:
         export_step(plate, staging / "plate.step")

@@ -35,8 +35,7 @@ def check_writable(path: str | os.PathLike) -> Path:
     """Refuse an output path that is a folder or lies in a folder that does not exist."""
     target = Path(path)
     if target.is_dir():
-        raise LayerCodeError(f"cannot write {target}: it is a folder", "give a file name, e.g. "
-                             f"{target / ('out' + (target.suffix or '.txt'))}")
+        raise LayerCodeError(f"cannot write {target}: it is a folder", "give the path of a file, not a folder")
     directory = target.parent if str(target.parent) else Path(".")
     if not directory.is_dir():
         raise LayerCodeError(f"cannot write {target}: folder {directory} does not exist", "create the folder first")

@@ -38,7 +38,7 @@ def views(count: int, rng: random.Random) -> list[tuple[float, float]]:
     return out
 
 
-def run(limit: int = 40, per_mesh: int = 2, size: int = 1024, seed: int = 7, verbose: bool = False):
+def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, verbose: bool = False):
     import trimesh
 
     from layercode.benchstats import Tally
@@ -77,7 +77,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--limit", type=int, default=40, help="meshes (default 40)")
     parser.add_argument("--views", type=int, default=2, help="views per mesh (default 2)")
-    parser.add_argument("--size", type=int, default=1024, help="photo size (default 1024)")
+    parser.add_argument("--size", type=int, default=2048, help="photo size (default 2048, as the paper)")
     parser.add_argument("--verbose", action="store_true")
     args = parser.parse_args(argv)
     if not DATA.is_dir():

@@ -47,8 +47,6 @@ def load_mesh(path: str | os.PathLike):
     A scene with several bodies (3MF, OBJ groups) is merged into one mesh. Raises
     ``LayerCodeError`` for a missing, unreadable, empty or non-mesh file.
     """
-    import trimesh
-
     path = Path(path)
     kind, compressed = _file_type(path)
     if not path.exists():
@@ -56,13 +54,16 @@ def load_mesh(path: str | os.PathLike):
     if not path.is_file():
         raise LayerCodeError(f"{path} is not a file", "give the path of a mesh file")
     if path.stat().st_size == 0:
-        raise LayerCodeError(f"mesh file {path} is empty (0 bytes)", "export or copy the mesh again")
+        raise LayerCodeError(f"cannot read {path}: the file is empty (0 bytes)", "export or copy the mesh again")
+    import trimesh
+
     source = str(path)
     if compressed or kind in TEXT_KINDS:
         data = _read_data(path, compressed)
         checked = _checked_data(path, kind, data)
         if compressed or checked is not data:
             source = io.BytesIO(checked)
+        del data, checked
     try:
         loaded = trimesh.load(source, file_type=kind, process=True)
     except LayerCodeError:
@@ -88,9 +89,10 @@ def _read_data(path: Path, compressed: bool) -> bytes:
         raise LayerCodeError(f"cannot read {path}: {exc.strerror or exc}",
                              "the file is damaged or not gzip-compressed; copy or export it again") from None
     except EOFError:
-        raise LayerCodeError(f"{path} is truncated (the gzip stream ends early)", "copy or download it again") from None
+        raise LayerCodeError(f"cannot read {path}: it is truncated (the gzip stream ends early)",
+                             "copy or download it again") from None
     if not data:
-        raise LayerCodeError(f"{path} holds an empty mesh file", "export or copy the mesh again")
+        raise LayerCodeError(f"cannot read {path}: it holds an empty file", "export or copy the mesh again")
     return data
 
 
@@ -106,12 +108,12 @@ def _checked_data(path: Path, kind: str, data: bytes) -> bytes:
     """
     if kind == "stl" and _is_binary_stl(data):
         return data
-    if kind == "stl" and not data.lstrip()[:5].lower() == b"solid":
+    if kind == "stl" and not data[:4096].lstrip()[:5].lower() == b"solid":
         count = int.from_bytes(data[80:84], "little") if len(data) >= 84 else None
         binary = (f"its header announces {count} triangles ({84 + 50 * count} bytes) but it has {len(data)} bytes"
                   if count is not None else f"it has only {len(data)} bytes, less than a binary STL header")
         raise LayerCodeError(
-            f"{path} is not a readable STL file: not binary STL ({binary}) and not ASCII STL "
+            f"cannot read {path} as STL: not binary STL ({binary}) and not ASCII STL "
             "(which starts with 'solid')",
             "the file is truncated or of another type; export or download it again",
         )
@@ -122,7 +124,7 @@ def _checked_data(path: Path, kind: str, data: bytes) -> bytes:
         return data
     except UnicodeDecodeError:
         if b"\0" in data:
-            raise LayerCodeError(f"{path} holds binary data, not {kind.upper()} text",
+            raise LayerCodeError(f"cannot read {path}: it holds binary data, not {kind.upper()} text",
                                  "check the file type; export or download it again") from None
         return data.decode("latin-1").encode("utf-8")
 

@@ -32,7 +32,7 @@ class PayloadFormat:
 
     def __post_init__(self):
         if not isinstance(self.bits, int) or self.bits < 1:
-            raise LayerCodeError(f"the ID needs at least 1 bit (got {self.bits})")
+            raise LayerCodeError(f"the ID needs at least 1 bit (got {self.bits})", "e.g. --bits 24")
         if self.bits > MAX_ID_BITS:
             raise LayerCodeError(f"{self.bits} ID bits is more than a printed tag can hold (at most {MAX_ID_BITS})",
                                  "24 bits give 16.7 million IDs; e.g. --bits 24")
@@ -106,7 +106,7 @@ def _to_bits(value: int, width: int) -> str:
 def encode_payload(value: int, fmt: PayloadFormat = PayloadFormat()) -> str:
     """The framed bit string (MSB first) of ``value``."""
     if not isinstance(value, int) or value < 0:
-        raise LayerCodeError(f"the ID must be a non-negative integer (got {value!r})")
+        raise LayerCodeError(f"the ID must be a non-negative integer (got {value!r})", "e.g. --id 1234")
     if value >= 1 << fmt.bits:
         need = value.bit_length()
         raise LayerCodeError(

@@ -144,8 +144,8 @@ class LayerPlan:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
-            raise LayerCodeError(f"the plan is not valid JSON ({exc})",
-                                 "give a plan written by `layercode plan … -o PLAN.json` or `layercode encode`") from None
+            raise LayerCodeError(f"the plan is not valid JSON ({exc})", "give a plan written by "
+                                 "`layercode plan … -o PLAN.json` or `layercode encode`") from None
         return cls.from_dict(data)
 
     @classmethod
@@ -184,6 +184,20 @@ def validate(plan: LayerPlan) -> None:
     for layer in plan.layers:
         if layer.color not in COLORS or layer.end <= layer.start:
             raise LayerCodeError(f"bad coding layer {layer}")
+
+
+def check_h(h: float) -> None:
+    """Refuse a baseline thickness ``h`` (mm) that is not a number, not positive or unprintably thin."""
+    if not (h > 0 and math.isfinite(h)):
+        raise LayerCodeError(f"h must be a positive number of mm (got {h})", "e.g. --h 0.4")
+    if h < MIN_H_MM:
+        raise LayerCodeError(f"h = {h:g} mm is thinner than any printer's layers (at least {MIN_H_MM} mm)",
+                             "give a larger h, or --copies to let h follow from the part's height")
+
+
+def check_copies(copies: int) -> None:
+    if copies < 1:
+        raise LayerCodeError(f"copies must be at least 1 (got {copies})", "e.g. --copies 2")
 
 
 def copy_layout(code_bits: str, M: float, N: float) -> list[tuple[float, str]]:
@@ -252,8 +266,7 @@ def make_plan(
     unit_per_copy = sum(u for u, _ in layout)
     usable = height_mm - anchor_mm
     if copies is not None:
-        if copies < 1:
-            raise LayerCodeError(f"copies must be at least 1 (got {copies})", "e.g. --copies 2")
+        check_copies(copies)
         h = usable / (copies * unit_per_copy + N)
         if quantum:
             h = math.floor(h / quantum + 1e-9) * quantum
@@ -268,11 +281,7 @@ def make_plan(
                 f"at most {fit} copies fit this {height_mm:.3f} mm part" if fit else
                 "the part is too short for this tag; use fewer ID bits or a taller part")
     else:
-        if not (h > 0 and math.isfinite(h)):
-            raise LayerCodeError(f"h must be a positive number of mm (got {h})", "e.g. --h 0.4")
-        if h < MIN_H_MM:
-            raise LayerCodeError(f"h = {h:g} mm is thinner than any printer's layers (at least {MIN_H_MM} mm)",
-                                 "give a larger h, or --copies to let h follow from the part's height")
+        check_h(h)
         if quantum:
             ratio = h / quantum
             if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:

@@ -2,7 +2,8 @@
 
 Each shape stands on z = 0. ``make_shape(name, **options)`` builds one by name; ``SHAPES`` lists
 them with a one-line description. Built with NumPy grids (smooth surfaces) and manifold3d
-(booleans for the holed parts).
+(booleans for the holed parts). Only the standard library is imported at module level:
+``layercode render --help`` lists ``SHAPES`` without loading NumPy or trimesh.
 """
 
 from __future__ import annotations

@@ -194,3 +194,16 @@ def test_refuses_stripes_without_markers():
     img[:20], img[-20:] = 0, 0
     result = decode_image(img, bits=24, check="none")
     assert not result.found
+
+
+def test_raw_payload_of_unknown_length_is_found():
+    img, _, _ = stripe_photo()
+    result = decode_image(img, check="none")
+    assert result.found and result.bits == CODE and result.format["bits"] == 24
+
+
+def test_short_raw_payload_needs_a_length_hint():
+    img, _, _ = stripe_photo("101100")
+    assert not decode_image(img, check="none").found
+    result = decode_image(img, bits=6, check="none")
+    assert result.found and result.bits == "101100"

@@ -41,6 +41,19 @@ def add_layout_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-N", type=float, default=codec.DEFAULT_N, help="marker thickness in units of h (default 4)")
 
 
+def check_layout_args(args: argparse.Namespace) -> None:
+    """Check --id/--bits/--check/--ecc/--raw, --h/--copies and -M/-N before any mesh is loaded."""
+    from layercode.payload import encode_payload
+    from layercode.plan import check_copies, check_h
+
+    encode_payload(args.id, payload_format_from_args(args))
+    codec.check_parameters(args.M, args.N)
+    if args.h is not None:
+        check_h(args.h)
+    if args.copies is not None:
+        check_copies(args.copies)
+
+
 def plan_from_args(args: argparse.Namespace, height_mm: float, **extra):
     """make_plan with --h/--copies; without either, 3 copies if they fit, else as many as fit."""
     from layercode.plan import make_plan

@@ -5,6 +5,8 @@ plan -> (fabrication files: Cura plan JSON, Ember job) -> photo -> decode -> ove
 
 from __future__ import annotations
 
+import math
+
 DEMO_ID = 10061258
 
 
@@ -19,6 +21,32 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def check_args(args) -> tuple[float, float]:
+    """Everything that can be checked before anything is written; returns the view."""
+    from pathlib import Path
+
+    from layercode.errors import LayerCodeError
+    from layercode.payload import PayloadFormat, encode_payload
+    from layercode.shapes import SHAPES
+
+    if args.shape not in SHAPES:
+        raise LayerCodeError(f"unknown shape {args.shape!r}", f"choose one of: {', '.join(SHAPES)}")
+    encode_payload(args.id, PayloadFormat(bits=24, check="crc8"))
+    if not 64 <= args.size <= 16384:
+        raise LayerCodeError(f"--size {args.size} is out of range", "use 64–16384 pixels, e.g. --size 1024")
+    try:
+        azimuth, elevation = (float(v) for v in args.view.split(","))
+    except ValueError:
+        raise LayerCodeError(f"--view {args.view!r} is not AZIMUTH,ELEVATION in degrees", "e.g. --view 30,12") from None
+    if not (math.isfinite(azimuth) and -90.0 <= elevation <= 90.0):
+        raise LayerCodeError(f"--view {args.view!r}: give finite degrees, elevation within -90..90",
+                             "e.g. --view 30,12")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise LayerCodeError(f"--out {out} is a file, not a folder", "give a folder (it is created if missing)")
+    return azimuth, elevation
+
+
 def run(args) -> int:
     import time
     from pathlib import Path
@@ -26,6 +54,7 @@ def run(args) -> int:
     import cv2
 
     from layercode.atomic import write_bytes
+    from layercode.errors import LayerCodeError
     from layercode.decode import decode_image
     from layercode.decode.overlay import draw_overlay
     from layercode.mesh import extent_along, orient_for_print
@@ -34,16 +63,19 @@ def run(args) -> int:
     from layercode.render import render_plan
     from layercode.shapes import make_shape
 
+    azimuth, elevation = check_args(args)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    azimuth, elevation = (float(v) for v in args.view.split(","))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise LayerCodeError(f"cannot create the folder {out}: {exc.strerror}", "give another --out folder") from None
     fmt = PayloadFormat(bits=24, check="crc8")
 
     mesh = orient_for_print(make_shape(args.shape), "z")
     low, high = extent_along(mesh, "z")
     plan = make_plan(high - low, args.id, fmt, copies=2)
     plan.save(out / "plan.json")
-    mesh.export(out / f"{args.shape}.stl")
+    write_bytes(out / f"{args.shape}.stl", mesh.export(file_type="stl"))
     print(f"1. plan: {args.shape}, {high - low:.1f} mm tall, ID {args.id} -> {len(plan.code_bits)} bits "
           f"(24 ID + CRC-8), {plan.copies} copies, h = {plan.h_mm:.3f} mm, {len(plan.layers)} coding layers "
           f"-> {out / 'plan.json'}")
@@ -51,14 +83,14 @@ def run(args) -> int:
     started = time.perf_counter()
     rgba = render_plan(mesh, plan, view=(azimuth, elevation), size=args.size)
     render_s = time.perf_counter() - started
-    ok, png = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA))
+    _, png = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGRA))
     write_bytes(out / "photo.png", png.tobytes())
     print(f"2. photo: {args.size}x{args.size} render from azimuth {azimuth:g}°, elevation {elevation:g}° "
           f"in {render_s:.1f} s -> {out / 'photo.png'}")
 
     result = decode_image(rgba[..., :3], rgba[..., 3], keep_detail=True)
     overlay = draw_overlay(rgba[..., :3], result)
-    ok, png = cv2.imencode(".png", cv2.cvtColor(overlay, cv2.COLOR_RGB2BGR))
+    _, png = cv2.imencode(".png", cv2.cvtColor(overlay, cv2.COLOR_RGB2BGR))
     write_bytes(out / "overlay.png", png.tobytes())
     if not result.found:
         print(f"3. decode: no tag found ({result.reason}) in {result.seconds * 1000:.0f} ms")

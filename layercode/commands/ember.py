@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from layercode.commands.common import add_payload_args, payload_format_from_args
+from layercode.commands.common import add_payload_args, check_layout_args, payload_format_from_args
 from layercode.errors import LayerCodeError
 
 
@@ -12,6 +12,7 @@ def register(sub) -> None:
     ember = sub.add_parser("ember", help="Autodesk Ember: NIR print jobs with a tray schedule, printer link",
                            description="Print jobs for an Ember with the two-tray plate and our firmware patch.")
     esub = ember.add_subparsers(dest="ember_command", metavar="SUBCOMMAND")
+    ember.set_defaults(func=_no_subcommand, _parser=ember)
 
     build = esub.add_parser("build", help="slice a mesh into an Ember print job with a TrayIndex schedule")
     build.add_argument("mesh", metavar="MESH", help="mesh file or shape:NAME")
@@ -44,12 +45,36 @@ def register(sub) -> None:
     register_link_commands(esub)
 
 
+def _no_subcommand(args) -> int:
+    args._parser.print_help()
+    return 2
+
+
+def check_build_outputs(args) -> None:
+    """-o must be a new .tar.gz, --plan another file; neither may be the input mesh."""
+    from pathlib import Path
+
+    from layercode.atomic import check_not_input, check_writable
+
+    if not str(args.output).lower().endswith(".tar.gz") or Path(args.output).name.lower() == ".tar.gz":
+        raise LayerCodeError(f"output {args.output} must end in .tar.gz (the Ember's print-job format)",
+                             "name the output JOB.tar.gz")
+    if args.plan and Path(args.plan).resolve() == Path(args.output).resolve():
+        raise LayerCodeError("--plan and -o name the same file", "choose two different paths")
+    mesh = None if str(args.mesh).startswith("shape:") else args.mesh
+    for path in filter(None, (args.output, args.plan)):
+        check_writable(path)
+        check_not_input(path, mesh)
+
+
 def run_build(args) -> int:
     from pathlib import Path
 
     from layercode.ember.job import build_job, ember_plan
     from layercode.mesh import height_along, orient_for_print, resolve_mesh
 
+    check_build_outputs(args)
+    check_layout_args(args)
     mesh = resolve_mesh(args.mesh)
     oriented = orient_for_print(mesh, args.axis)
     plan = ember_plan(height_along(mesh, args.axis), args.id, payload_format_from_args(args), args.layer_um,

@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 
@@ -59,11 +60,21 @@ def _link_args(p, via: bool = True) -> None:
     p.add_argument("--poll", type=float, default=1.0, metavar="S", help="seconds between status reads (default 1)")
 
 
+def _positive(name: str, value: float, example: str) -> None:
+    if not 0 < value < math.inf:
+        raise LayerCodeError(f"{name} must be a positive number of seconds, not {value}", f"e.g. {name} {example}")
+
+
+def _not_negative(name: str, value: float, example: str) -> None:
+    if not 0 <= value < math.inf:
+        raise LayerCodeError(f"{name} must not be negative, not {value}", f"e.g. {name} {example}")
+
+
 def _link(args):
     from layercode.links.ember import open_link
 
-    if args.timeout <= 0 or args.poll <= 0:
-        raise LayerCodeError("--timeout and --poll must be positive", "e.g. --timeout 10 --poll 1")
+    _positive("--timeout", args.timeout, "10")
+    _positive("--poll", args.poll, "1")
     return open_link(args.host, args.via, timeout=args.timeout, note=lambda text: print(text, file=sys.stderr))
 
 
@@ -71,6 +82,7 @@ def run_find(args) -> int:
     from layercode.links.ember_http import EmberHTTP
     from layercode.links.ember_usb import HOST_ADDRESS, find_embers, interface_ipv4
 
+    _positive("--timeout", args.timeout, "10")
     try:
         embers = find_embers()
     except LayerCodeError as exc:
@@ -100,11 +112,23 @@ def run_find(args) -> int:
     return 0
 
 
+def check_job_file(path: str) -> None:
+    """Refuse, before talking to the printer, a job that is not a gzip or zip archive."""
+    from layercode.links.ember_http import read_job
+
+    _, data = read_job(path)
+    gz = path.lower().endswith(".gz")
+    if not data.startswith(b"\x1f\x8b" if gz else b"PK\x03\x04"):
+        what = "empty" if not data else "not a gzip-compressed tar" if gz else "not a zip archive"
+        raise LayerCodeError(f"print job {path} is {what}",
+                             "build one with `layercode ember build …`; `layercode ember inspect` checks it")
+
+
 def run_upload(args) -> int:
     from layercode.links.ember_http import start_print, wait_until_loaded
 
-    if args.wait < 0:
-        raise LayerCodeError(f"--wait must not be negative, not {args.wait}", "e.g. --wait 120")
+    _not_negative("--wait", args.wait, "120")
+    check_job_file(args.job)
     link = _link(args)
     message = link.upload(args.job)
     print(f"{args.job}: {message} ({link.via}, {link.host})")
@@ -127,9 +151,9 @@ def run_start(args) -> int:
 
 
 def run_status(args) -> int:
+    if args.watch is not None:
+        _positive("--watch", args.watch, "5")
     link = _link(args)
-    if args.watch is not None and args.watch <= 0:
-        raise LayerCodeError(f"--watch must be positive, not {args.watch}", "e.g. --watch 5")
     while True:
         status = link.status()
         print(json.dumps(status.raw, sort_keys=True) if args.json else status.summary(), flush=True)
@@ -141,8 +165,7 @@ def run_status(args) -> int:
 def run_swap(args) -> int:
     from layercode.links.ember_http import swap_tray
 
-    if args.wait < 0:
-        raise LayerCodeError(f"--wait must not be negative, not {args.wait}", "e.g. --wait 120")
+    _not_negative("--wait", args.wait, "30")
     link = _link(args)
     status = swap_tray(link, timeout_s=args.wait, poll_s=args.poll)
     if args.wait > 0:

@@ -13,8 +13,8 @@ import math
 import sys
 from pathlib import Path
 
-from layercode.commands.common import add_layout_args, add_payload_args, plan_from_args
-from layercode.atomic import check_not_input
+from layercode.commands.common import add_layout_args, add_payload_args, check_layout_args, plan_from_args
+from layercode.atomic import check_not_input, check_writable
 from layercode.errors import LayerCodeError
 
 METHODS = ("layer-height", "two-color")
@@ -69,9 +69,7 @@ def check_output(args) -> None:
             raise LayerCodeError(f"output {path} is the input mesh", "choose another output path; "
                                  "inputs are never overwritten")
         check_not_input(path, None if str(args.mesh).startswith("shape:") else args.mesh)
-        if not Path(path).resolve().parent.is_dir():
-            raise LayerCodeError(f"cannot write {path}: folder {Path(path).parent} does not exist",
-                                 "create the folder first")
+        check_writable(path)
 
 
 def printing_from_args(args):
@@ -128,6 +126,7 @@ def run(args) -> int:
     from layercode.mesh import extent_along, orient_for_print, resolve_mesh
 
     check_output(args)
+    check_layout_args(args)
     if args.method == "layer-height" and args.layer_height is not None:
         raise LayerCodeError("--layer-height is for --method two-color",
                              "the layer-height method uses --h0, --k and --first-layer")

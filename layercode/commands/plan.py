@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from layercode.commands.common import add_layout_args, add_payload_args, plan_from_args
+from layercode.commands.common import add_layout_args, add_payload_args, check_layout_args, plan_from_args
 
 
 def register(sub) -> None:
@@ -17,8 +17,13 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from layercode.mesh import extent_along, resolve_mesh
+    from layercode.atomic import check_not_input, check_writable
+    from layercode.mesh import SHAPE_PREFIX, extent_along, resolve_mesh
 
+    check_layout_args(args)
+    if args.output:
+        check_writable(args.output)
+        check_not_input(args.output, None if str(args.mesh).startswith(SHAPE_PREFIX) else args.mesh)
     mesh = resolve_mesh(args.mesh)
     low, high = extent_along(mesh, args.axis)
     plan = plan_from_args(args, high - low)

@@ -9,6 +9,7 @@ motors off). While paused the heaters stay on.
 
 from __future__ import annotations
 
+import math
 import select
 import signal
 import sys
@@ -40,12 +41,13 @@ def run(args) -> int:
 
     if args.baud <= 0:
         raise LayerCodeError(f"--baud must be positive, not {args.baud}", "Marlin usually runs at 115200 or 250000")
-    if args.timeout <= 0:
-        raise LayerCodeError(f"--timeout must be positive, not {args.timeout}", "e.g. --timeout 10")
+    if not 0 < args.timeout < math.inf:
+        raise LayerCodeError(f"--timeout must be a positive number of seconds, not {args.timeout}", "e.g. --timeout 10")
+    if args.control and not Path(args.control).parent.is_dir():
+        raise LayerCodeError(f"--control {args.control}: folder {Path(args.control).parent} does not exist",
+                             "give a control file in an existing folder, e.g. --control /tmp/print.control")
     path = Path(args.gcode)
-    if not path.is_file():
-        raise LayerCodeError(f"G-code file {path} not found", "check the path")
-    commands = prepare_job(path.read_text(encoding="utf-8", errors="replace").splitlines())
+    commands = prepare_job(read_gcode_text(path).splitlines())
     if not commands:
         raise LayerCodeError(f"{path} holds no G-code commands", "is it the right file?")
 
@@ -91,6 +93,19 @@ def run(args) -> int:
             "the printer was sent: " + "; ".join(CANCEL_SEQUENCE),
         )
     return 0
+
+
+def read_gcode_text(path: Path) -> str:
+    """The text of a G-code file; refuses a folder and binary data (compressed or binary G-code)."""
+    if path.is_dir():
+        raise LayerCodeError(f"{path} is a folder, not a G-code file", "give the path of a .gcode file")
+    if not path.is_file():
+        raise LayerCodeError(f"G-code file {path} not found", "check the path")
+    data = path.read_bytes()
+    if b"\0" in data[:65536]:
+        raise LayerCodeError(f"{path} is not a text G-code file (binary data: compressed, UFP or binary G-code?)",
+                             "export plain-text .gcode from the slicer")
+    return data.decode("utf-8", errors="replace")
 
 
 def _prompt_while_paused(control, idle) -> None:

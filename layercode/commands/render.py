@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import math
 
-from layercode.commands.common import add_layout_args, add_payload_args, plan_from_args
+from layercode.commands.common import add_layout_args, add_payload_args, check_layout_args, plan_from_args
 from layercode.errors import LayerCodeError
 from layercode.shapes import SHAPES
 
@@ -47,8 +48,8 @@ def _view(text: str) -> tuple[float, float]:
         azimuth, elevation = (float(part) for part in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected AZIMUTH,ELEVATION in degrees, e.g. 30,15 (got {text!r})") from None
-    if not -90.0 <= elevation <= 90.0:
-        raise argparse.ArgumentTypeError(f"elevation must be within -90..90 degrees (got {elevation:g})")
+    if not math.isfinite(azimuth) or not -90.0 <= elevation <= 90.0:
+        raise argparse.ArgumentTypeError(f"give finite degrees, elevation within -90..90 (got {text!r})")
     return azimuth, elevation
 
 
@@ -69,10 +70,10 @@ def run(args) -> int:
 
     import cv2
 
-    from layercode.atomic import check_not_input, write_bytes
+    from layercode.atomic import check_not_input, check_writable, write_bytes
     from layercode.mesh import SHAPE_PREFIX, extent_along, resolve_mesh
     from layercode.plan import LayerPlan
-    from layercode.render import parse_color, render_plan
+    from layercode.render import check_render_options, parse_color, render_plan
 
     output = Path(args.output)
     if output.suffix.lower() not in IMAGE_SUFFIXES:
@@ -82,6 +83,7 @@ def run(args) -> int:
         raise LayerCodeError("JPEG has no transparency", "give --background #rrggbb or write a .png")
     inputs = [args.plan] + ([] if str(args.mesh).startswith(SHAPE_PREFIX) else [args.mesh])
     check_not_input(output, *inputs)
+    check_writable(output)
     colors = None
     if args.colors:
         parts = args.colors.split(",")
@@ -89,14 +91,24 @@ def run(args) -> int:
             raise LayerCodeError(f"--colors wants two colours (got {args.colors!r})", "e.g. --colors #70728c,#e07874")
         colors = {"black": parse_color(parts[0]), "white": parse_color(parts[1])}
 
-    mesh = resolve_mesh(args.mesh)
+    check_render_options(args.view, args.fov, args.antialias, args.noise, args.blur, args.seed)
     if args.plan:
         if args.id is not None:
-            raise LayerCodeError("give either --plan or --id, not both")
+            raise LayerCodeError("give either --plan or --id, not both",
+                                 "the plan already holds the ID and its layers")
+        given = [name for name, value in (("--h", args.h), ("--copies", args.copies), ("--bits", args.bits),
+                                          ("--check", args.check), ("--ecc", args.ecc or None),
+                                          ("--raw", args.raw or None)) if value is not None]
+        if given:
+            raise LayerCodeError(f"{', '.join(given)} cannot change a saved --plan",
+                                 f"drop {', '.join(given)}, or give --id N instead of --plan")
         plan = LayerPlan.load(args.plan)
     else:
         if args.id is None:
             raise LayerCodeError("no tag to render", "give --id N (or --plan PLAN.json)")
+        check_layout_args(args)
+    mesh = resolve_mesh(args.mesh)
+    if not args.plan:
         low, high = extent_along(mesh, args.axis)
         plan = plan_from_args(args, high - low)
     rgba = render_plan(mesh, plan, args.view, args.size, colors=colors, fov_deg=args.fov,

@@ -40,6 +40,7 @@ class Settings:
     max_upscale: float = 4.0
     min_stripe_px: float = 2.0        # narrower stripes at full resolution: refuse
     min_separation: float = 0.8       # colour clusters closer than this (pooled σ): no two colours
+    slide_widths: float = 4.0         # dead ends may slide this far along the layer (0 = off)
     cell_widths: float = 4.0          # boundary pieces are cut into squares of this many stripe widths
     subpixel: bool = False            # place boundaries at the colour score's zero crossings
     per_edge: int = 16                # thickness samples per boundary piece
@@ -48,10 +49,30 @@ class Settings:
     agree: float = 0.8                # early termination: per-bit agreement
     max_paths: int = 400 
     max_expansions: int = 20000
-    accept_starts: int = 3            # abstain with fewer independent start crossings
-    accept_agreement: float = 0.7     # abstain when a bit is less certain
-    accept_share: float = 0.34        # abstain when the length is not the clear favourite
-    accept_confidence: float = 0.5
+    # Abstention (calibrated on the authors' images, raw 24-bit payloads, see docs/decoder.md):
+    accept_exact: int = 4             # start crossings whose string equals the voted bits
+    accept_agreement: float = 0.65    # weighted share of the majority, for every bit
+    accept_margin: float = 0.25       # |median |log ratio| − log M/2| / (log M/2), for every bit
+    accept_share: float = 0.34        # share of the starts that read the chosen length
+    open_raw_share: float = 0.5       # the same for a raw payload of unknown length
+    open_raw_min_bits: int = 8        # shortest raw payload accepted without a length hint
+    # With check bits (CRC or Reed–Solomon) a wrong read is caught anyway: looser limits.
+    checked_exact: int = 2
+    checked_agreement: float = 0.6
+    checked_margin: float = 0.1
+
+
+class _Laps:
+    """Stage timings (ms) collected into ``stages["ms"]``."""
+
+    def __init__(self, stages: dict):
+        self.times = stages.setdefault("ms", {})
+        self.last = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.times[name] = round(1000 * (now - self.last), 1)
+        self.last = now
 
 
 def _no_tag(reason: str, start: float, stages: dict, detail=None) -> DecodeResult:
@@ -69,13 +90,13 @@ def _resize(array: np.ndarray, scale: float) -> np.ndarray:
 def _labels_at(photo: Photo, scale: float, model, background, width_px: float | None, box=None):
     """(mask, colour model, background, labels) of the photo (cropped to ``box`` = (x0, y0,
     x1, y1) full-resolution px) resized by ``scale``."""
-    rgb, alpha = photo.rgb, photo.alpha
+    image = photo.rgb if photo.alpha is None else photo.rgba
     if box is not None:
         x0, y0, x1, y1 = box
-        rgb = rgb[y0:y1, x0:x1]
-        alpha = None if alpha is None else alpha[y0:y1, x0:x1]
-    rgb = _resize(rgb, scale)
-    alpha = None if alpha is None else _resize(alpha, scale)
+        image = image[y0:y1, x0:x1]
+    image = _resize(image, scale)
+    rgb = image[..., :3]
+    alpha = None if photo.alpha is None else image[..., 3].astype(np.float32) * np.float32(1 / 255)
     if alpha is None and background is None:
         background = segment.estimate_background(rgb)
     mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background)
@@ -134,6 +155,7 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     photo = image if isinstance(image, Photo) else photo_from_array(image, alpha)
     start = time.perf_counter()
     stages: dict = {}
+    clock = _Laps(stages)
     accept, fmt_for = _formats(bits, check, ecc_symbols)
     h0, w0 = photo.rgb.shape[:2]
 
@@ -153,6 +175,7 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     if width_full < settings.min_stripe_px:
         return _no_tag(f"stripes are {width_full:.1f} px wide: too fine to read", start, stages)
 
+    clock.lap('probe')
     # 2. The working scale.
     scale = min(settings.max_upscale, settings.target_width_px / width_full)
     stages["scale"] = round(scale, 3)
@@ -163,13 +186,17 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     if not math.isfinite(width):
         return _no_tag("no stripes at the working scale", start, stages)
 
+    clock.lap('labels')
     # 3. Regions, edges, thickness ratios.
     reg = regions.label_regions(labels, min_area=max(4, int(0.15 * width * width)))
+    clock.lap('regions')
     bnd = regions.boundary(reg.ids, labels, sigma=max(1.0, width / 4), cell_px=settings.cell_widths * width)
+    clock.lap('boundary')
     if bnd.segments == 0:
         return _no_tag("no boundaries between black and white regions", start, stages)
     samples = regions.thickness_samples(reg.ids, bnd, max_len=5 * width, per_segment=settings.per_edge,
                                         score=score if settings.subpixel else None, colour=reg.colour)
+    clock.lap('samples')
     edges = ratios.edge_table(samples, bnd.seg_a, bnd.seg_b)
     stages.update(regions=reg.count, pieces=len(edges))
     good = np.isfinite(edges.r) & (edges.n >= 3)
@@ -190,30 +217,36 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     if len(markers) == 0:
         return _no_tag("no marker layer found", start, stages, detail)
 
+    clock.lap('ratios')
     # 4. Paths, votes.
-    graph = walk.build_graph(edges, samples)
+    centres = np.stack([np.bincount(bnd.segment, bnd.p[:, 1], bnd.segments),
+                        np.bincount(bnd.segment, bnd.p[:, 0], bnd.segments)], 1) \
+        / np.maximum(np.bincount(bnd.segment, minlength=bnd.segments), 1)[:, None]
+    graph = walk.build_graph(edges, samples, centres=centres, slide_px=settings.slide_widths * width)
     rule = walk.StepRule(log_m, log_n)
     starts = walk.start_crossings(graph, rule)
     stages["starts"] = len(starts)
     max_pairs = total_bits(PayloadFormat(bits, check, ecc_symbols)) + 2 if bits is not None else 130
+    clock.lap('graph')
     groups, examined = walk.collect_paths(
         graph, starts, rule, accept, delta=settings.delta, max_pairs=max_pairs,
         min_paths=settings.min_paths, agree=settings.agree, max_paths=settings.max_paths,
-        max_expansions=settings.max_expansions)
+        max_expansions=settings.max_expansions, pair_length=max_pairs if bits is not None else None)
     total = sum(len(v) for v in groups.values())
     stages.update(paths_examined=examined, paths_framed=total,
                   lengths={int(k): len(v) for k, v in sorted(groups.items(), key=lambda kv: -len(kv[1]))[:5]})
     if total == 0:
         return _no_tag("no complete path between two markers", start, stages, detail)
 
+    clock.lap('walks')
     best = None
     total_starts = sum(len({p.start for p in g}) for g in groups.values())
     for length in sorted(groups, key=lambda L: -len({p.start for p in groups[L]}))[:3]:
         fmt = fmt_for(length)
-        v = walk.vote(groups[length])
+        v = walk.vote(groups[length], log_m)
         payload = decode_payload(v.bits, fmt)
         share = v.starts / total_starts
-        conf = v.min_agreement * share * (1 - 0.5 ** v.starts)
+        conf = v.min_agreement * min(1.0, 0.5 + v.min_margin) * (1 - 0.5 ** v.exact) * min(1.0, 1.5 * share)
         cand = (payload.check != "failed", conf, length, fmt, v, payload, share)
         if best is None or cand[:2] > best[:2]:
             best = cand
@@ -223,18 +256,26 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     result = DecodeResult(False, bits=v.bits, id=payload.id, check=payload.check, confidence=conf,
                           paths=v.count, format=fmt.to_dict(), stages=stages, detail=detail)
     stages.update(min_agreement=round(v.min_agreement, 3), share=round(share, 3), vote_starts=v.starts,
-                  exact_starts=v.exact)
+                  exact_starts=v.exact, exact_markers=v.exact_markers,
+                  min_margin=round(v.min_margin, 3))
+    checked = not fmt.is_raw
+    need_exact = settings.checked_exact if checked else settings.accept_exact
+    need_agree = settings.checked_agreement if checked else settings.accept_agreement
+    need_margin = settings.checked_margin if checked else settings.accept_margin
     reasons = []
     if payload.check == "failed":
         reasons.append("the check bits do not match")
-    if v.starts < settings.accept_starts:
-        reasons.append(f"only {v.starts} independent start(s) agree")
-    if v.min_agreement < settings.accept_agreement:
+    if v.exact < need_exact:
+        reasons.append(f"only {v.exact} independent start(s) read exactly these bits")
+    if v.min_agreement < need_agree:
         reasons.append(f"a bit is uncertain (agreement {v.min_agreement:.2f})")
-    if share < settings.accept_share:
+    if v.min_margin < need_margin:
+        reasons.append(f"a bit's thickness ratio is too close to the threshold (margin {v.min_margin:.2f})")
+    open_raw = bits is None and fmt.is_raw  # nothing but agreement vouches for the length
+    if open_raw and length < settings.open_raw_min_bits:
+        reasons.append(f"{length} bits without a check is too short to trust; give --bits")
+    if share < (settings.open_raw_share if open_raw else settings.accept_share):
         reasons.append(f"paths disagree on the length ({share:.0%} read {length} bits)")
-    if conf < settings.accept_confidence:
-        reasons.append(f"confidence {conf:.2f} too low")
     result.found = not reasons
     result.reason = "; ".join(reasons)
     if not result.found:

@@ -26,6 +26,16 @@ class Photo:
     rgb: np.ndarray
     alpha: np.ndarray | None
     grey: bool = False
+    _rgba: np.ndarray | None = None
+
+    @property
+    def rgba(self) -> np.ndarray:
+        """H×W×4 uint8 (alpha 255 where there is none)."""
+        if self._rgba is None:
+            a = np.full(self.rgb.shape[:2], 255, np.uint8) if self.alpha is None else \
+                np.clip(self.alpha * 255 + 0.5, 0, 255).astype(np.uint8)
+            self._rgba = np.dstack([self.rgb, a])
+        return self._rgba
 
 
 def _scale_to_uint8(array: np.ndarray) -> np.ndarray:

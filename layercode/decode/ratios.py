@@ -18,7 +18,7 @@ class Edges:
     the piece number of :class:`~layercode.decode.regions.Boundary`).
 
     ``r``: median log ratio log h_b − log h_a over the samples where neither side was censored
-    (NaN when none); ``n``: how many; ``spread``: their median absolute deviation;
+    (NaN when none); ``n``: how many;
     ``b_thicker`` / ``a_thicker``: median of log h_b − log h_a (resp. its negative) including
     the samples where only the thicker side was censored (lower bounds), for marker tests;
     ``log_ha``/``log_hb``: median log thickness (px) of a and b there (uncensored samples);
@@ -31,7 +31,6 @@ class Edges:
     n: np.ndarray
     log_ha: np.ndarray
     log_hb: np.ndarray
-    spread: np.ndarray
     b_thicker: np.ndarray
     a_thicker: np.ndarray
     v: np.ndarray
@@ -47,7 +46,10 @@ def _group_median(key: np.ndarray, value: np.ndarray, groups: int) -> tuple[np.n
     count = np.bincount(key, minlength=groups)
     if len(key) == 0:
         return med, count
-    order = np.lexsort((value, key))
+    finite = value[np.isfinite(value)]
+    lo_v, span = (float(finite.min()), float(np.ptp(finite)) + 1e-9) if finite.size else (0.0, 1.0)
+    # one stable argsort on key + value scaled into [0, 0.5): faster than lexsort
+    order = np.argsort(key + (np.nan_to_num(value, nan=lo_v) - lo_v) * (0.5 / span), kind="stable")
     v = value[order]
     starts = np.r_[0, np.cumsum(count)[:-1]]
     has = count > 0
@@ -65,7 +67,6 @@ def edge_table(samples: Samples, seg_a: np.ndarray, seg_b: np.ndarray) -> Edges:
     r_s = np.log(np.maximum(samples.h_b, 1e-3)) - np.log(np.maximum(samples.h_a, 1e-3))
     both = ok & ~samples.cens_a & ~samples.cens_b
     r, n = _group_median(edge[both], r_s[both], m)
-    dev, _ = _group_median(edge[both], np.abs(r_s[both] - r[edge[both]]), m)
     log_ha, _ = _group_median(edge[both], np.log(np.maximum(samples.h_a[both], 1e-3)), m)
     log_hb, _ = _group_median(edge[both], np.log(np.maximum(samples.h_b[both], 1e-3)), m)
     sel_b = ok & ~samples.cens_a
@@ -76,7 +77,7 @@ def edge_table(samples: Samples, seg_a: np.ndarray, seg_b: np.ndarray) -> Edges:
                  1).astype(np.float64).reshape(m, 2)
     v /= np.linalg.norm(v, axis=1, keepdims=True) + 1e-12
     length = np.bincount(edge, minlength=m)
-    return Edges(np.asarray(seg_a), np.asarray(seg_b), r, n, log_ha, log_hb, dev, b_thicker, a_thicker, v, length)
+    return Edges(np.asarray(seg_a), np.asarray(seg_b), r, n, log_ha, log_hb, b_thicker, a_thicker, v, length)
 
 
 @dataclass
@@ -96,7 +97,7 @@ class Mixture:
         return float(np.exp(self.log_m))
 
 
-def fit_log_m(values: np.ndarray, weights: np.ndarray | None = None, iterations: int = 40) -> Mixture | None:
+def fit_log_m(values: np.ndarray, weights: np.ndarray | None = None, iterations: int = 30) -> Mixture | None:
     """Maximum-likelihood fit of the |log ratio| mixture (no prior on M).
 
     Several starts for log M between 0.3 and 1.1 are tried and the best likelihood is kept.

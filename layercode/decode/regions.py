@@ -158,6 +158,55 @@ def boundary(ids: np.ndarray, labels: np.ndarray, sigma: float, cell_px: float =
     return Boundary(p, q, ia, ib, normal, segment.astype(np.int64), ia[first], ib[first], seg_map)
 
 
+def _pair_index(bnd: Boundary, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted keys of the boundary pairs (linear pixel indices, smaller first) and their pieces."""
+    lp = bnd.p[:, 0].astype(np.int64) * width + bnd.p[:, 1]
+    lq = bnd.q[:, 0].astype(np.int64) * width + bnd.q[:, 1]
+    key = np.minimum(lp, lq) * (1 << 32) + np.maximum(lp, lq)
+    order = np.argsort(key)
+    return key[order], bnd.segment[order]
+
+
+def far_piece(bnd: Boundary, ids: np.ndarray, region: np.ndarray, nxt: np.ndarray, at: np.ndarray,
+              inside: np.ndarray, censored: np.ndarray) -> np.ndarray:
+    """The boundary piece where each march left ``region`` into ``nxt`` (−1 when none).
+
+    The exit step (last pixel inside → first pixel outside) is looked up as a boundary pair;
+    a diagonal step is tried through either corner pixel; else the piece drawn at the exit
+    pixel is used if it joins the right two regions.
+    """
+    h, w = ids.shape
+    keys, pieces = bnd.__dict__.setdefault("_pairs", _pair_index(bnd, w))
+    n = len(region)
+    out = np.full(n, -1, np.int64)
+    at = np.clip(at, 0, [h - 1, w - 1])
+    inside = np.clip(inside, 0, [h - 1, w - 1])
+
+    def lookup(a, b, todo):
+        la = a[:, 0] * w + a[:, 1]
+        lb = b[:, 0] * w + b[:, 1]
+        k = np.minimum(la, lb) * (1 << 32) + np.maximum(la, lb)
+        pos = np.clip(np.searchsorted(keys, k), 0, max(len(keys) - 1, 0))
+        hit = todo & (len(keys) > 0) & (keys[pos] == k) if len(keys) else np.zeros(n, bool)
+        out[hit] = pieces[pos[hit]]
+
+    todo = ~censored
+    lookup(inside, at, todo)
+    corner1 = np.stack([inside[:, 0], at[:, 1]], 1)
+    corner2 = np.stack([at[:, 0], inside[:, 1]], 1)
+    for corner in (corner1, corner2):
+        todo = (out < 0) & ~censored
+        in_region = ids[corner[:, 0], corner[:, 1]] == region
+        lookup(np.where(in_region[:, None], corner, inside), np.where(in_region[:, None], at, corner), todo)
+    todo = (out < 0) & ~censored
+    drawn = bnd.seg_map[at[:, 0], at[:, 1]]
+    out[todo] = drawn[todo]
+    ok = out >= 0
+    pa, pb = bnd.seg_a[np.maximum(out, 0)], bnd.seg_b[np.maximum(out, 0)]
+    match = ok & (((pa == region) & (pb == nxt)) | ((pb == region) & (pa == nxt)))
+    return np.where(match, out, -1)
+
+
 @dataclass
 class Samples:
     """Thickness samples at boundary points, one row per sampled pair of a :class:`Boundary`.
@@ -205,10 +254,11 @@ def _bilinear(field: np.ndarray, pos: np.ndarray) -> np.ndarray:
 
 def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.ndarray,
           max_len: float, step: float = 1.0, score: np.ndarray | None = None,
-          sign: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+          sign: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Walk from ``start`` (n×2 (x, y)) along ``direction`` while inside ``region`` (n,).
 
-    Returns (length px, censored bool, region reached, pixel reached (n×2 (y, x))). The exit
+    Returns (length px, censored bool, region reached, pixel reached and last pixel inside
+    (n×2 (y, x) each)). The exit
     lies within the last step; with a colour ``score`` field (> 0 inside when multiplied by
     ``sign``) it is placed at the score's zero crossing (sub-pixel), else mid-step. Censored
     when the walk met unused pixels, the image edge or ``max_len``.
@@ -217,6 +267,7 @@ def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.
     length = np.full(n, np.nan, np.float32)
     reached = np.zeros(n, np.int32)
     where = np.zeros((n, 2), np.int64)
+    last = np.rint(start[:, ::-1]).astype(np.int64)
     alive = np.arange(n)
     h, w = ids.shape
     t = step / 2
@@ -240,11 +291,13 @@ def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.
         length[idx] = est
         reached[idx] = value[done]
         where[idx] = np.stack([yi[done], xi[done]], 1)
-        alive = alive[~done]
+        keep = ~done
+        alive = alive[keep]
+        last[alive] = np.stack([yi[keep], xi[keep]], 1)
         t += step
     censored = reached == 0
     length[np.isnan(length)] = max_len
-    return length, censored, reached, where
+    return length, censored, reached, where, last
 
 
 def thickness_samples(ids: np.ndarray, bnd: Boundary, max_len: float, per_segment: int = 32,
@@ -269,18 +322,8 @@ def thickness_samples(ids: np.ndarray, bnd: Boundary, max_len: float, per_segmen
         ok = (fp > 0) & (fq < 0)
         lam = np.where(ok, fp / np.where(ok, fp - fq, 1.0), 0.5)
         point = (p[:, ::-1] + lam[:, None] * (q - p)[:, ::-1]).astype(np.float32)
-    h_b, cens_b, next_b, at_b = march(ids, point, normal, ib, max_len, score=score, sign=sign_b)
-    h_a, cens_a, next_a, at_a = march(ids, point, -normal, ia, max_len, score=score, sign=sign_a)
-
-    def far(region, nxt, at, censored):
-        ys = np.clip(at[:, 0], 0, ids.shape[0] - 1)
-        xs = np.clip(at[:, 1], 0, ids.shape[1] - 1)
-        piece = np.where(censored, -1, bnd.seg_map[ys, xs])
-        ok = piece >= 0
-        pa, pb = bnd.seg_a[np.maximum(piece, 0)], bnd.seg_b[np.maximum(piece, 0)]
-        match = ok & (((pa == region) & (pb == nxt)) | ((pb == region) & (pa == nxt)))
-        return np.where(match, piece, -1)
-
-    far_b = far(ib, next_b, at_b, cens_b)
-    far_a = far(ia, next_a, at_a, cens_a)
+    h_b, cens_b, next_b, at_b, in_b = march(ids, point, normal, ib, max_len, score=score, sign=sign_b)
+    h_a, cens_a, next_a, at_a, in_a = march(ids, point, -normal, ia, max_len, score=score, sign=sign_a)
+    far_b = far_piece(bnd, ids, ib, next_b, at_b, in_b, cens_b)
+    far_a = far_piece(bnd, ids, ia, next_a, at_a, in_a, cens_a)
     return Samples(seg, ia, ib, point, normal, h_a, h_b, cens_a, cens_b, far_a, far_b)

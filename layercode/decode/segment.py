@@ -91,7 +91,7 @@ class ColourModel:
     means: np.ndarray
 
 
-def fit_two_gaussians(x: np.ndarray, iterations: int = 30, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def fit_two_gaussians(x: np.ndarray, iterations: int = 25, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """EM for a 2-component full-covariance Gaussian mixture on samples ``x`` (n×k).
 
     Returns (weights (2,), means (2×k), covariances (2×k×k)).
@@ -128,7 +128,7 @@ def fit_two_gaussians(x: np.ndarray, iterations: int = 30, seed: int = 0) -> tup
     return weights, means, covs
 
 
-def fit_colour_model(features: np.ndarray, lightness: np.ndarray, max_samples: int = 2500,
+def fit_colour_model(features: np.ndarray, lightness: np.ndarray, max_samples: int = 1500,
                      seed: int = 0) -> ColourModel | None:
     """Fit the two colour clusters on a sample of object pixels.
 

@@ -56,9 +56,17 @@ class Graph:
         return self._lists
 
 
-def build_graph(edges: Edges, samples, min_share: float = 0.2, min_count: int = 2) -> Graph:
+def build_graph(edges: Edges, samples, min_share: float = 0.2, min_count: int = 2,
+                centres: np.ndarray | None = None, slide_px: float = 0.0) -> Graph:
     """Crossings and their links from the per-piece table and the marches of ``samples``
-    (a link needs ``min_count`` marches and ``min_share`` of the piece's samples)."""
+    (a link needs ``min_count`` marches, one for a piece of < 4 samples, and ``min_share``
+    of the piece's samples).
+
+    With piece ``centres`` (x, y px) and ``slide_px`` > 0, a crossing whose marches found no
+    way on (a hole, the silhouette) may *slide* along the region it entered: it links to the
+    two nearest crossings out of that region whose centre lies ahead of it, within
+    ``slide_px``, with normals agreeing (cos ≥ 0.6) — the paper's region graph, kept local.
+    """
     m = len(edges)
     s = np.empty(2 * m)
     s[0::2], s[1::2] = edges.r, -edges.r
@@ -82,10 +90,32 @@ def build_graph(edges: Edges, samples, min_share: float = 0.2, min_count: int = 
         dst = 2 * dst_piece + (edges.a[dst_piece] != region[ok]).astype(np.int64)
         pair, count = np.unique(src * (2 * m) + dst, return_counts=True)
         src_u, dst_u = pair // (2 * m), pair % (2 * m)
-        need = np.maximum(min_count, min_share * edges.length[src_u // 2])
+        length = edges.length[src_u // 2]
+        need = np.maximum(np.where(length < 4, 1, min_count), min_share * length)
         for a, b in zip(src_u[count >= need].tolist(), dst_u[count >= need].tolist()):
             links[a].append(b)
+    if centres is not None and slide_px > 0:
+        _add_slides(links, x, y, v, centres, slide_px)
     return Graph(dict(links), s, ly, s_end, s_start, v, x, y)
+
+
+def _add_slides(links, x, y, v, centres, slide_px: float, keep: int = 2) -> None:
+    order = np.argsort(x, kind="stable")
+    bounds = np.searchsorted(x[order], np.arange(int(x.max(initial=0)) + 2))
+    c = np.repeat(centres, 2, axis=0)
+    for d in [d for d in range(len(x)) if d not in links]:
+        region = y[d]
+        out = order[bounds[region]: bounds[region + 1]]
+        out = out[(out >> 1) != (d >> 1)]
+        if out.size == 0:
+            continue
+        delta = c[out] - c[d]
+        ahead = delta @ v[d]
+        dist = np.hypot(delta[:, 0], delta[:, 1])
+        ok = (ahead >= 0) & (dist <= slide_px) & (v[out] @ v[d] >= 0.6)
+        if ok.any():
+            cand = out[ok][np.argsort(dist[ok])[:keep]]
+            links[d] = cand.tolist()
 
 
 @dataclass(frozen=True)
@@ -127,15 +157,24 @@ class StepRule:
 @dataclass
 class Path:
     """One decoding path: the crossings taken (first from the start marker, last into the end
-    marker) and the pair bits read between the markers (printed or reversed order)."""
+    marker), the pair bits read between the markers (printed or reversed order), the start
+    crossing of its walk, the log ratio behind each pair bit and the start marker's region."""
 
     crossings: tuple[int, ...]
     pair_bits: str
     start: int = -1
+    ratios: tuple[float, ...] = ()
+    marker: int = -1
 
     @property
     def data_bits(self) -> str | None:
         return codec.frame_from_pair_bits(self.pair_bits)
+
+    @property
+    def data_ratios(self) -> tuple[float, ...]:
+        """|log ratio| of each data bit, in the order of :attr:`data_bits`."""
+        values = tuple(abs(v) for v in self.ratios[1:-1])
+        return values if self.pair_bits[:1] == "0" else values[::-1]
 
 
 def start_crossings(graph: Graph, rule: "StepRule") -> list[tuple[int, int]]:
@@ -216,18 +255,25 @@ def layer_profile(graph: Graph, walk: tuple[int, ...]) -> tuple[np.ndarray, np.n
     return thick, s
 
 
-def strings_in_walk(graph: Graph, walk: tuple[int, ...], rule: "StepRule", window: int = 4):
-    """The framed strings of one walk: [(crossings from marker to marker, pair bits)].
+def strings_in_walk(graph: Graph, walk: tuple[int, ...], rule: "StepRule", window: int = 4,
+                    pair_length: int | None = None):
+    """The framed strings of one walk: [(crossings from marker to marker, pair bits, ratios)].
 
     Markers are layers thicker than √(M·N)·h, h being the local thin-layer level (the 25th
     percentile of the layer thicknesses within ``window`` layers, markers left out); the
     walk's start region counts as a marker. Bits are the paper's rule: |log ratio| ≥ log M / 2.
+
+    With ``pair_length`` (pair bits per string, known from a length hint) the markers are
+    found as a matched pair instead: two layers exactly ``pair_length + 2`` layers apart that
+    both stand out by at least (cut − log M / 2), with no layer between them standing out
+    by more than the cut — a single noisy marker then does not lose the string.
     """
     thick, s = layer_profile(graph, walk)
     n = len(walk)
     if n < 4:
         return []
-    cut = (rule.log_m + rule.log_n) / 2
+    mu = rule.log_m
+    cut = (mu + rule.log_n) / 2
     t = [float(v) for v in thick]
     good = [math.isfinite(v) for v in t]
     vals = sorted(v for v, g in zip(t, good) if g)
@@ -235,24 +281,37 @@ def strings_in_walk(graph: Graph, walk: tuple[int, ...], rule: "StepRule", windo
         return []
     median = vals[len(vals) // 2]
     # first guess of markers from the raw profile, then a local baseline without them
-    usable = [g and v - median < cut - rule.log_m / 2 for v, g in zip(t, good)]
-    marker = [False] * n
+    usable = [g and v - median < cut - mu / 2 for v, g in zip(t, good)]
+    score = [-math.inf] * n
     for i in range(n):
         if not good[i]:
             continue
         near = sorted(t[j] for j in range(max(0, i - window), min(n, i + window + 1)) if usable[j])
         if len(near) >= 3:
-            marker[i] = t[i] - near[len(near) // 4] >= cut
+            score[i] = t[i] - near[len(near) // 4]
     out = []
-    prev = -1  # the start region is the first marker
-    for i in range(n):
-        if not marker[i]:
-            continue
-        steps = s[prev + 2: i]  # ratios between the non-marker layers prev+1 … i-1
+
+    def emit(i, j):
+        steps = s[i + 2: j]  # ratios between the non-marker layers i+1 … j-1
         if len(steps) >= 2 and np.isfinite(steps).all():
-            bits = "".join("1" if abs(v) >= rule.log_m / 2 else "0" for v in steps)
-            out.append((walk[prev + 1: i + 1], bits))
-        prev = i
+            bits = "".join("1" if abs(v) >= mu / 2 else "0" for v in steps)
+            out.append((walk[i + 1: j + 1], bits, tuple(float(v) for v in steps)))
+
+    if pair_length is None:
+        prev = -1  # the start region is the first marker
+        for i in range(n):
+            if score[i] >= cut:
+                emit(prev, i)
+                prev = i
+        return out
+    gap = pair_length + 2
+    for i in range(-1, n - gap):
+        j = i + gap
+        if i >= 0 and score[i] < cut - mu / 2:
+            continue
+        if score[j] < cut - mu / 2 or any(score[k] >= cut for k in range(i + 1, j)):
+            continue
+        emit(i, j)
     return out
 
 
@@ -261,7 +320,8 @@ class Vote:
     """Bitwise majority over the data strings of one length: ``bits``, per-bit
     ``agreement`` (weighted share of the majority), ``count`` (paths), ``starts`` (distinct
     start crossings: the independent evidence), ``exact`` (starts with a string equal to
-    the voted bits) and the ``paths``.
+    the voted bits), ``exact_markers`` (distinct start marker regions among those), ``margin`` (per bit: how far the median |log ratio| lies from the bit
+    threshold log M / 2, in units of that threshold) and the ``paths``.
 
     Each start crossing carries weight 1 shared by its paths, so one well-connected start
     cannot outvote the others.
@@ -272,7 +332,13 @@ class Vote:
     count: int
     starts: int
     exact: int = 0
+    exact_markers: int = 0
+    margin: list[float] = field(default_factory=list)
     paths: list[Path] = field(default_factory=list)
+
+    @property
+    def min_margin(self) -> float:
+        return min(self.margin) if self.margin else 0.0
 
     @property
     def min_agreement(self) -> float:
@@ -296,11 +362,12 @@ def start_weights(paths: list[Path]) -> list[float]:
 def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, accept: Callable[[int], bool],
                   delta: float = 0.35, max_pairs: int = 130, min_paths: int = 64, agree: float = 0.8,
                   min_starts: int = 3, max_paths: int = 2000, max_tries: int = 8,
-                  max_expansions: int = 40000) -> tuple[dict[int, list[Path]], int]:
+                  max_expansions: int = 40000, pair_length: int | None = None) -> tuple[dict[int, list[Path]], int]:
     """Walk from every start crossing in turn (round robin), cut each walk into the strings
     between its markers and group the framed strings by data length (only lengths
-    ``accept`` allows). A string seen before (same crossings) is not counted again; each
-    start gets at most ``max_tries`` walks.
+    ``accept`` allows; ``pair_length`` when the length is known, see :func:`strings_in_walk`).
+    A string seen before (same crossings) is not counted again; each start gets at most
+    ``max_tries`` walks.
 
     Early termination: once ``min_paths`` strings of one length from ``min_starts`` distinct
     starts are in and every bit agrees at ``agree`` or more, stop. Returns (paths by length,
@@ -323,11 +390,11 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
             if tries[id(w)] < max_tries:
                 alive.append(w)
             examined += 1
-            for crossings, bits in strings_in_walk(graph, taken, rule):
+            for crossings, bits, values in strings_in_walk(graph, taken, rule, pair_length=pair_length):
                 if crossings in seen:
                     continue
                 seen.add(crossings)
-                path = Path(crossings, bits, taken[0])
+                path = Path(crossings, bits, taken[0], values, int(graph.x[taken[0]]))
                 data = path.data_bits
                 if data is None or not accept(len(data)):
                     continue
@@ -343,12 +410,20 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
     return dict(groups), examined
 
 
-def vote(paths: list[Path]) -> Vote:
-    """Start-weighted bitwise majority vote over paths that all give the same data length."""
+def vote(paths: list[Path], log_m: float | None = None) -> Vote:
+    """Start-weighted bitwise majority vote over paths that all give the same data length;
+    with ``log_m`` also each bit's margin."""
     strings = [p.data_bits for p in paths]
     bits, agreement = majority(strings, start_weights(paths))
     exact = len({p.start for p, data in zip(paths, strings) if data == bits})
-    return Vote(bits, agreement, len(paths), len({p.start for p in paths}), exact, list(paths))
+    exact_markers = len({p.marker for p, data in zip(paths, strings) if data == bits})
+    margin = []
+    if log_m is not None and all(len(p.data_ratios) == len(bits) for p in paths):
+        values = np.array([p.data_ratios for p in paths], float)
+        half = log_m / 2
+        margin = (np.abs(np.median(values, axis=0) - half) / half).tolist()
+    return Vote(bits, agreement, len(paths), len({p.start for p in paths}), exact, exact_markers, margin,
+                list(paths))
 
 
 def length_counts(groups: dict[int, list[Path]]) -> Counter:

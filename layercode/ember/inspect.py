@@ -8,6 +8,7 @@ extracted to disk.
 from __future__ import annotations
 
 import json
+import os
 import re
 import struct
 import tarfile
@@ -41,8 +42,19 @@ class JobReport:
         return not self.errors
 
 
+def _check_job_file(path) -> None:
+    hint = "build one with `layercode ember build`"
+    if not os.path.exists(path):
+        raise LayerCodeError(f"no such job file: {path}", "check the path")
+    if os.path.isdir(path):
+        raise LayerCodeError(f"{path} is a folder, not a print job (.tar.gz or .zip)", hint)
+    if os.path.getsize(path) == 0:
+        raise LayerCodeError(f"{path} is not a readable print job: the file is empty", hint)
+
+
 def _members(path):
     """Yield (name, bytes) of each regular member, refusing unsafe or oversized ones."""
+    _check_job_file(path)
     try:
         if zipfile.is_zipfile(path):
             with zipfile.ZipFile(path) as archive:
@@ -75,7 +87,11 @@ def _members(path):
     except (tarfile.TarError, zipfile.BadZipFile, EOFError, OSError) as exc:
         if isinstance(exc, FileNotFoundError):
             raise LayerCodeError(f"no such job file: {path}") from None
-        raise LayerCodeError(f"{path} is not a readable .tar.gz or .zip print job ({exc})",
+        reason = str(exc).splitlines()[0].rstrip(":") if str(exc) else type(exc).__name__
+        if isinstance(exc, tarfile.ReadError) and "could not be opened" in reason:
+            reason = "neither a gzip/bzip2/xz-compressed tar nor a zip archive"
+        raise LayerCodeError(f"{path} is not a readable .tar.gz or .zip print job ({reason})",
+                             "the file is damaged, truncated or of another type; "
                              "build one with `layercode ember build`") from None
 
 

@@ -46,7 +46,11 @@ def ember_plan(height_mm: float, payload_id: int, fmt, layer_um: int, *, h=None,
         return make_plan(height_mm, payload_id, fmt, h=h, M=M, N=N, axis=axis, first_color="white")
     last = None
     for n in ([copies] if copies is not None else [3, 2, 1]):
-        plan = make_plan(height_mm, payload_id, fmt, copies=n, M=M, N=N, axis=axis, first_color="white")
+        try:
+            plan = make_plan(height_mm, payload_id, fmt, copies=n, M=M, N=N, axis=axis, first_color="white")
+        except LayerCodeError as exc:
+            last = exc
+            continue
         h_grid = math.floor(plan.h_mm / t + 1e-9) * t
         if h_grid >= t:
             try:
@@ -54,7 +58,8 @@ def ember_plan(height_mm: float, payload_id: int, fmt, layer_um: int, *, h=None,
             except LayerCodeError as exc:
                 last = exc
         else:
-            last = LayerCodeError(f"{n} copies would need coding layers thinner than one {layer_um} µm layer")
+            last = LayerCodeError(f"{n} copies would need coding layers thinner than one {layer_um} µm layer",
+                                  "use fewer copies or ID bits, a thinner --layer-um, or a taller part")
     raise last
 
 

@@ -228,6 +228,8 @@ def read_job(path: str | os.PathLike) -> tuple[Path, bytes]:
     if not (name.endswith(".tar.gz") or name.endswith(".zip")) or name in (".tar.gz", ".zip"):
         raise LayerCodeError(f"{path.name}: an Ember job must be a .tar.gz or .zip file",
                              "build one with `layercode ember build …`")
+    if path.is_dir():
+        raise LayerCodeError(f"print job {path} is a folder, not a file", "give the .tar.gz or .zip job file")
     if not path.is_file():
         raise LayerCodeError(f"print job {path} not found", "check the path")
     return path, path.read_bytes()

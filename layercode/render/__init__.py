@@ -12,6 +12,7 @@ from layercode.render.photo import (
     PINK_RED,
     RenderResult,
     check_plan_fits,
+    check_render_options,
     plan_bands,
     render,
     render_photo,
@@ -22,6 +23,6 @@ from layercode.render.shade import Lighting, parse_color
 
 __all__ = [
     "Camera", "DEFAULT_COLORS", "GREY_BLUE", "Lighting", "PINK_RED", "RenderResult", "check_plan_fits",
-    "frame_camera", "parse_color", "pixel_rays", "plan_bands", "project", "render", "render_photo",
-    "render_plan", "render_plan_result", "sphere_views", "view_vectors",
+    "check_render_options", "frame_camera", "parse_color", "pixel_rays", "plan_bands", "project", "render",
+    "render_photo", "render_plan", "render_plan_result", "sphere_views", "view_vectors",
 ]

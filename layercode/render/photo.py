@@ -116,6 +116,26 @@ class _Scene:
         normal_out[target] = normal
 
 
+MAX_ANTIALIAS = 8  # 64 rays per edge pixel
+
+
+def check_render_options(view, fov_deg, antialias, noise, blur, seed) -> None:
+    """Refuse a view, field of view (degrees), antialias, noise, blur or seed ``render`` cannot use."""
+    if not all(np.isfinite(v) for v in view) or not -90.0 <= view[1] <= 90.0:
+        raise LayerCodeError(f"view (azimuth, elevation) = {tuple(view)} degrees is not a direction",
+                             "give finite degrees with elevation within -90..90, e.g. 30,15")
+    if not 0.0 < fov_deg < 180.0:
+        raise LayerCodeError(f"field of view {fov_deg} degrees is out of range",
+                             "use more than 0 and less than 180 degrees, e.g. 30")
+    if int(antialias) != antialias or not 1 <= antialias <= MAX_ANTIALIAS:
+        raise LayerCodeError(f"antialias {antialias} is out of range",
+                             f"use 1 (off) to {MAX_ANTIALIAS} rays per side of an edge pixel, e.g. 3")
+    if not (np.isfinite(noise) and np.isfinite(blur)):
+        raise LayerCodeError("blur and noise must be finite numbers", "use 0 to switch them off")
+    if int(seed) != seed or seed < 0:
+        raise LayerCodeError(f"seed {seed} is not a whole number ≥ 0", "e.g. --seed 0")
+
+
 def _edge_pixels(band, lit, depth, normal, focal_px) -> np.ndarray:
     """Pixels next to a change of coverage, band, shadow, depth jump (> 8 pixel footprints) or
     crease (normals > ~25° apart) with a 4-neighbour."""
@@ -167,6 +187,7 @@ def render(mesh, edges_mm, band_colors, axis: str = "z", view: tuple[float, floa
     wins over ``size``; ``view``, ``fov_deg`` and ``fill`` are then ignored).
     """
     width, height = _size(size)
+    check_render_options(view, fov_deg, antialias, noise, blur, seed)
     edges = np.asarray(edges_mm, float)
     if edges.ndim != 1 or len(edges) != len(band_colors) + 1 or len(edges) < 2:
         raise LayerCodeError("band edges must be one more than band colours (K + 1 and K, K ≥ 1)",
