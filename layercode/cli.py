@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from layercode import __version__
@@ -22,13 +23,20 @@ COMMAND_MODULES = (
 )
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with the same "error: … / hint: …" form as every other error."""
+
+    def error(self, message: str):
+        self.exit(2, f"error: {message}\nhint: see `{self.prog} --help`\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="layercode",
         description="Optical barcodes in the printing layers of 3D prints.",
     )
     parser.add_argument("--version", action="version", version=f"layercode {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     for name in COMMAND_MODULES:
         try:
             module = importlib.import_module(f"layercode.commands.{name}")
@@ -58,6 +66,17 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except MemoryError:
+        print("error: out of memory", file=sys.stderr)
+        print("hint: try a smaller input (e.g. a lower-resolution photo or a smaller mesh)", file=sys.stderr)
+        return 2
+    except Exception as exc:  # the last resort: a bug of ours, still no traceback for the user
+        if os.environ.get("LAYERCODE_DEBUG"):
+            raise
+        print(f"error: internal error ({type(exc).__name__}: {exc})", file=sys.stderr)
+        print("hint: this is a bug in layercode; run again with LAYERCODE_DEBUG=1 for the traceback "
+              "and report it", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -299,7 +299,6 @@ def test_gcode_merge_writes_with_these_inputs(files, tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["tagged.gcode"]
 
 
-@pytest.mark.xfail(strict=True, reason="layercode/gcode (not this area): -o equal to --plan overwrites the plan")
 @pytest.mark.parametrize("action", ["merge", "splice"])
 def test_gcode_output_equal_to_the_plan_is_refused(files, tmp_path, action):
     template = ("gcode merge {good}/fine.gcode --plan {out}/plan.json -o {out}/plan.json" if action == "merge" else
@@ -352,7 +351,7 @@ def test_bad_options(files, tmp_path, template, words):
 ])
 def test_argparse_refusals(files, tmp_path, template, words):
     done, out, before = run_case(files, tmp_path, template)
-    expect_error(done, words, usage=True)
+    expect_error(done, words)
     assert snapshot(out) == before == {}
 
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import math
+import os
 
 from layercode.commands.common import add_payload_args
 from layercode.errors import LayerCodeError
@@ -70,17 +72,41 @@ def _duration(seconds: float) -> str:
     return f"{h}h {m:02d}m {s:02d}s" if h else f"{m}m {s:02d}s"
 
 
+def _check_number(value, name: str, positive: bool = True) -> None:
+    if value is None:
+        return
+    if not math.isfinite(value) or (positive and value <= 0):
+        raise LayerCodeError(f"{name} must be a {'positive ' if positive else ''}finite number (got {value})")
+
+
+def _check_input_file(path: str) -> None:
+    if os.path.isdir(path):
+        raise LayerCodeError(f"{path} is a folder, not a G-code file", "give the path of a .gcode file")
+
+
 def run_splice(args) -> int:
+    from layercode.atomic import check_not_input
     from layercode.gcode.splice import splice_files
 
+    _check_number(args.z_offset, "--z-offset", positive=False)
+    for path in (args.fine, args.coarse, args.plan):
+        _check_input_file(path)
+    check_not_input(args.output, args.fine, args.coarse, args.plan)
     report = splice_files(args.fine, args.coarse, args.plan, args.output, z_offset=args.z_offset)
     print(json.dumps(report.to_dict()) if args.json else _report_text(report, f"wrote {args.output}"))
     return 0
 
 
 def run_merge(args) -> int:
+    from layercode.atomic import check_not_input
     from layercode.gcode.merge import DEFAULT_MAX_FLOW, merge_file
 
+    _check_number(args.z_offset, "--z-offset", positive=False)
+    _check_number(args.max_flow, "--max-flow")
+    _check_number(args.filament_diameter, "--filament-diameter")
+    for path in (args.input, args.plan):
+        _check_input_file(path)
+    check_not_input(args.output, args.input, args.plan)
     flow = args.max_flow if args.max_flow is not None else DEFAULT_MAX_FLOW
     report = merge_file(args.input, args.plan, args.output, z_offset=args.z_offset, max_flow=flow,
                         filament_diameter=args.filament_diameter)
@@ -106,6 +132,9 @@ def verify_format(args):
 def run_verify(args) -> int:
     from layercode.gcode.verify import verify_file
 
+    _check_input_file(args.file)
+    _check_number(args.M, "-M")
+    _check_number(args.N, "-N")
     result = verify_file(args.file, verify_format(args), args.M, args.N)
     if args.json:
         print(json.dumps(result.to_dict()))
