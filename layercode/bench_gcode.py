@@ -92,6 +92,8 @@ def generate(source: Path, target: Path, height: float, h: float, first: float) 
 
 
 STAGES = ("read", "splice", "verify", "merge")
+ISSUE_TARGET = 20.0   # MB/s, wall clock: the issue's figure for a >= 200 MB G-code
+FLAT_MB = 64.0        # "memory stays flat": a stage may grow its process by at most this much
 
 
 def run_stage(name: str, paths: list) -> dict:
@@ -115,7 +117,7 @@ def run_stage(name: str, paths: list) -> dict:
             "rss_peak": peak_mb(), **extra}
 
 
-def stage(name: str, paths: list, megabytes: float) -> dict:
+def stage(name: str, paths: list, megabytes: float, label: str | None = None) -> dict:
     """Run a stage in a fresh interpreter (so its peak memory is its own) and print its figures."""
     import json
     import subprocess
@@ -125,16 +127,37 @@ def stage(name: str, paths: list, megabytes: float) -> dict:
     if done.returncode != 0:
         raise SystemExit(f"stage {name} failed:\n{done.stderr}")
     r = json.loads(done.stdout.strip().splitlines()[-1])
+    r.update(label=label or name, mb=megabytes)
     print(f"{name:<7} {megabytes:7.1f} MB: wall {r['wall']:6.2f} s = {megabytes / r['wall']:5.1f} MB/s, "
           f"CPU {r['cpu']:6.2f} s = {megabytes / r['cpu']:5.1f} MB/s; peak RSS {r['rss_peak']:5.1f} MB "
           f"(after imports {r['rss_before']:5.1f} MB)")
     return r
 
 
+def summary(results: list, target: float, issue_target: float, flat_mb: float) -> bool:
+    """Print one line per stage against the targets; True when every stage meets them."""
+    print(f"\nsummary: target >= {target:g} MB/s CPU per stage (issue: >= {issue_target:g} MB/s), "
+          f"memory flat (peak RSS at most {flat_mb:g} MB above the interpreter after imports)")
+    print(f"{'stage':<16} {'input MB':>8} {'wall MB/s':>9} {'CPU MB/s':>9} {'peak RSS MB':>11} {'growth MB':>9}  verdict")
+    ok = True
+    for r in results:
+        wall, cpu = r["mb"] / r["wall"], r["mb"] / r["cpu"]
+        growth = r["rss_peak"] - r["rss_before"]
+        misses = ([f"CPU < {target:g}"] if cpu < target else []) + \
+                 ([f"wall < {issue_target:g}"] if wall < issue_target else []) + \
+                 ([f"memory +{growth:.0f} MB"] if growth > flat_mb else [])
+        ok = ok and not misses
+        print(f"{r['label']:<16} {r['mb']:8.1f} {wall:9.1f} {cpu:9.1f} {r['rss_peak']:11.1f} {growth:9.1f}  "
+              f"{'ok' if not misses else 'BELOW TARGET: ' + ', '.join(misses)}")
+    return ok
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m layercode.bench_gcode", description=__doc__.split("\n")[0])
     parser.add_argument("--mb", type=float, default=200.0, help="size of the fine G-code (default 200 MB)")
     parser.add_argument("--keep", metavar="DIR", help="keep the generated files in DIR")
+    parser.add_argument("--target", type=float, default=30.0, metavar="MBS",
+                        help="throughput target per stage, MB/s of CPU time (default 30)")
     parser.add_argument("--stage", choices=STAGES, help=argparse.SUPPRESS)
     parser.add_argument("paths", nargs="*", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -179,19 +202,27 @@ def main(argv=None) -> int:
         plan.save(plan_path)
         print(f"plan: {len(plan.layers)} coding layers, h = {plan.h_mm:.4g} mm, {plan.copies} copies; "
               f"python {sys.version.split()[0]}, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
-        stage("read", [fine], fine_mb)
+        results = [stage("read", [fine], fine_mb)]
         out = tmp / "spliced.gcode"
         r = stage("splice", [fine, coarse, plan_path, out], fine_mb + coarse_mb)
+        results.append(r)
         out_mb = out.stat().st_size / 1e6
         print(f"        wrote {out_mb:.1f} MB, {r['layers']} layers, {r['switches']} switches, "
               f"print time {r['seconds'] / 3600:.1f} h vs fine-only {r['fine_seconds'] / 3600:.1f} h")
-        r = stage("verify", [out], out_mb)
+        r = stage("verify", [out], out_mb, "verify (spliced)")
+        results.append(r)
         print(f"        found={r['found']} id={r['id']:#x} check={r['check']}")
+        found = r["found"]
         merged = tmp / "merged.gcode"
-        stage("merge", [fine, plan_path, merged], fine_mb)
-        r = stage("verify", [merged], merged.stat().st_size / 1e6)
+        results.append(stage("merge", [fine, plan_path, merged], fine_mb))
+        r = stage("verify", [merged], merged.stat().st_size / 1e6, "verify (merged)")
+        results.append(r)
         print(f"        found={r['found']} id={r['id']:#x} check={r['check']}")
-        if not r["found"]:
+        found = found and r["found"]
+        met = summary(results, args.target, ISSUE_TARGET, FLAT_MB)
+        print("all stages meet the targets" if met else "some stages miss the targets")
+        if not found:
+            print("the tag was NOT found in an output")
             return 1
     finally:
         if not args.keep:

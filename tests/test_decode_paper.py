@@ -21,7 +21,7 @@ SUCCESSFUL = sorted((DATA / "renders" / "successful").glob("*.png"))
 FAILED = sorted((DATA / "renders" / "failed").glob("*.png"))
 JPEG_SAMPLE = sorted((DATA / "jpeg").glob("*.jpg"))[::50]  # 30 fixed images
 
-FLOOR_SUCCESSFUL = 2
+FLOOR_SUCCESSFUL = 3
 FLOOR_FAILED = 0
 FLOOR_JPEG = 3
 

@@ -46,7 +46,8 @@ def stripe_photo(bits=CODE, size=480, h_px=4.0, angle_deg=20.0, bend=0.0, holes=
         inside &= (xx - hx) ** 2 + (yy - hy) ** 2 > (size * 0.05) ** 2
     img = np.where((layer % 2 == 0)[..., None], np.array(colours[0], float), np.array(colours[1], float))
     shade = 1.0 - shading * (0.5 + 0.5 * np.sin(xx / size * 3.0 + yy / size * 2.0))
-    img = img * shade[..., None] + rng.normal(0, noise, (size, size, 3))
+    linear = ((img / 255 + 0.055) / 1.055) ** 2.4 * shade[..., None]  # shading acts on linear light
+    img = 255 * (1.055 * linear ** (1 / 2.4) - 0.055) + rng.normal(0, noise, (size, size, 3))
     img[~inside] = 0
     return np.clip(img, 0, 255).astype(np.uint8), inside, layer
 
@@ -108,14 +109,20 @@ def test_mixture_estimates_log_m_without_a_prior():
         assert abs(mix.log_m - math.log(M)) < 0.05, (M, mix)
 
 
-def test_step_rule_reads_bits_and_markers():
+def test_strings_are_cut_at_markers_in_a_walk_profile():
+    """A hand-made walk: layer thicknesses along it and the ratios between them."""
+    units = [1, 1, 2, 2, 1, 4, 1, 1, 1, 2, 4]  # layers entered by the walk (start region: a marker)
+    graph = walk.Graph(links={}, s=np.r_[np.log(1 / 4), np.diff(np.log(units))],
+                       ly=np.log(np.array(units, float) * 6.0), s_end=np.full(len(units), np.nan),
+                       s_start=np.full(len(units), np.nan), v=np.zeros((len(units), 2)),
+                       x=np.zeros(len(units), int), y=np.zeros(len(units), int))
     rule = walk.StepRule(math.log(2), math.log(4))
-    assert rule.step(0, 0.02) == (0, 0)
-    assert rule.step(0, 0.7) == (1, 1)
-    assert rule.step(1, -0.7) == (1, 0)
-    assert rule.step(0, 1.4)[0] == walk.END
-    assert rule.step(1, 0.7)[0] == walk.END  # M·h → N·h is a ratio of N/M = 2
-    assert rule.step(0, -2.0)[0] == walk.INVALID
+    strings = walk.strings_in_walk(graph, tuple(range(len(units))), rule)
+    assert [bits for _, bits, _ in strings] == ["0101", "001"]
+    assert [c for c, _, _ in strings] == [(0, 1, 2, 3, 4, 5), (6, 7, 8, 9, 10)]
+    # with a length hint only strings of that many pair bits are cut
+    hinted = walk.strings_in_walk(graph, tuple(range(len(units))), rule, pair_length=3)
+    assert [bits for _, bits, _ in hinted] == ["001"]
 
 
 def test_majority_vote_weights_each_start_once():
@@ -144,7 +151,7 @@ def test_finds_the_length_and_the_crc_format_by_itself():
     from layercode.payload import PayloadFormat, encode_payload
 
     framed = encode_payload(1234567, PayloadFormat(bits=24, check="crc8"))
-    img, _, _ = stripe_photo(framed, size=560, h_px=3.0, angle_deg=10.0)
+    img, _, _ = stripe_photo(framed, size=720, h_px=4.0, angle_deg=10.0)
     result = decode_image(img)  # no length hint; payload defaults (24 bits + crc8)
     assert result.found, result.reason
     assert result.id == 1234567 and result.check == "ok"

@@ -51,15 +51,15 @@ class Settings:
     max_expansions: int = 20000
     # Abstention (calibrated on the authors' images, raw 24-bit payloads, see docs/decoder.md):
     accept_exact: int = 4             # start crossings whose string equals the voted bits
-    accept_agreement: float = 0.65    # weighted share of the majority, for every bit
-    accept_margin: float = 0.25       # |median |log ratio| − log M/2| / (log M/2), for every bit
+    accept_agreement: float = 0.6     # weighted share of the majority, for every bit
+    accept_margin: float = 0.3        # |median |log ratio| − log M/2| / (log M/2), for every bit
     accept_share: float = 0.34        # share of the starts that read the chosen length
     open_raw_share: float = 0.5       # the same for a raw payload of unknown length
     open_raw_min_bits: int = 8        # shortest raw payload accepted without a length hint
     # With check bits (CRC or Reed–Solomon) a wrong read is caught anyway: looser limits.
     checked_exact: int = 2
     checked_agreement: float = 0.6
-    checked_margin: float = 0.1
+    checked_margin: float = 0.0
 
 
 class _Laps:
@@ -101,7 +101,7 @@ def _labels_at(photo: Photo, scale: float, model, background, width_px: float | 
         background = segment.estimate_background(rgb)
     mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background)
     light = segment.lightness(rgb)
-    mask = segment.reject_highlights_shadows(light, mask)
+    mask = segment.reject_highlights_shadows(light, mask, rgb=None if photo.grey else rgb)
     feats = segment.colour_features(rgb, light, photo.grey, 4 * (width_px or 8.0), mask)
     if model is None:
         if mask.sum() < 50:
@@ -228,10 +228,18 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     stages["starts"] = len(starts)
     max_pairs = total_bits(PayloadFormat(bits, check, ecc_symbols)) + 2 if bits is not None else 130
     clock.lap('graph')
+    taken: list = []
     groups, examined = walk.collect_paths(
         graph, starts, rule, accept, delta=settings.delta, max_pairs=max_pairs,
         min_paths=settings.min_paths, agree=settings.agree, max_paths=settings.max_paths,
-        max_expansions=settings.max_expansions, pair_length=max_pairs if bits is not None else None)
+        max_expansions=settings.max_expansions, pair_length=max_pairs if bits is not None else None,
+        taken_out=taken)
+    if bits is None:
+        # the open search proposes lengths; re-read the walks with matched markers for them
+        for length in sorted(groups, key=lambda L: -len({p.start for p in groups[L]}))[:2]:
+            again = walk.strings_of_length(graph, taken, rule, length)
+            if len({p.start for p in again}) > len({p.start for p in groups[length]}):
+                groups[length] = again
     total = sum(len(v) for v in groups.values())
     stages.update(paths_examined=examined, paths_framed=total,
                   lengths={int(k): len(v) for k, v in sorted(groups.items(), key=lambda kv: -len(kv[1]))[:5]})

@@ -73,7 +73,10 @@ def photo_from_array(image: np.ndarray, alpha: np.ndarray | None = None) -> Phot
         alpha = _scale_to_uint8(alpha).astype(np.float32) / 255.0
         if alpha.min() >= 1.0:
             alpha = None
-    return Photo(np.ascontiguousarray(colour), alpha, grey)
+    photo = Photo(np.ascontiguousarray(colour), alpha, grey)
+    if alpha is not None and image.shape[2] == 4:
+        photo._rgba = np.ascontiguousarray(image)  # the file's own RGBA, no copy needed later
+    return photo
 
 
 def read_photo(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> Photo:

@@ -100,7 +100,8 @@ class Mixture:
 def fit_log_m(values: np.ndarray, weights: np.ndarray | None = None, iterations: int = 30) -> Mixture | None:
     """Maximum-likelihood fit of the |log ratio| mixture (no prior on M).
 
-    Several starts for log M between 0.3 and 1.1 are tried and the best likelihood is kept.
+    Several starts for log M between 0.4 and 1.1 are tried and the best likelihood is kept;
+    both modes share one spread, and log M stays within [0.3, 1.6] (M from 1.35 to 5).
     A uniform outlier component absorbs markers and gross errors. None with < 8 values.
     """
     x = np.abs(np.asarray(values, np.float64))
@@ -111,20 +112,22 @@ def fit_log_m(values: np.ndarray, weights: np.ndarray | None = None, iterations:
         return None
     top = max(float(x.max()), 1e-3)
     best = None
-    for start in (0.3, 0.55, 0.8, 1.1):
-        mu, s0, s1, pi = start, start / 4, start / 4, np.array([0.45, 0.45, 0.1])
+    for start in (0.4, 0.6, 0.8, 1.1):
+        mu, s0, pi = start, start / 4, np.array([0.45, 0.45, 0.1])
         for _ in range(iterations):
             p0 = pi[0] * 2 * np.exp(-0.5 * (x / s0) ** 2) / (s0 * np.sqrt(2 * np.pi))
-            p1 = pi[1] * np.exp(-0.5 * ((x - mu) / s1) ** 2) / (s1 * np.sqrt(2 * np.pi))
+            p1 = pi[1] * np.exp(-0.5 * ((x - mu) / s0) ** 2) / (s0 * np.sqrt(2 * np.pi))
             p2 = np.full_like(x, pi[2] / top)
             total = p0 + p1 + p2 + 1e-300
             g = np.stack([p0, p1, p2]) / total * w
             nk = g.sum(1) + 1e-12
             pi = np.clip(nk / nk.sum(), 0.01, None)
             pi /= pi.sum()
-            mu = float(np.clip((g[1] * x).sum() / nk[1], 0.15, 1.6))
-            s0 = float(np.clip(np.sqrt((g[0] * x * x).sum() / nk[0]), 0.02, min(0.3, mu / 2.5)))
-            s1 = float(np.clip(np.sqrt((g[1] * (x - mu) ** 2).sum() / nk[1]), 0.02, min(0.3, mu / 2.5)))
+            mu = float(np.clip((g[1] * x).sum() / nk[1], 0.3, 1.6))
+            # one noise level for both modes: the same measurement makes both
+            var = ((g[0] * x * x).sum() + (g[1] * (x - mu) ** 2).sum()) / (nk[0] + nk[1])
+            s0 = float(np.clip(np.sqrt(var), 0.02, min(0.3, mu / 2.5)))
+        s1 = s0
         loglik = float((w * np.log(total)).sum())
         if best is None or loglik > best.loglik:
             best = Mixture(mu, s0, s1, float(pi[1]), float(pi[2]), loglik)

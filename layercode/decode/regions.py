@@ -271,14 +271,21 @@ def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.
     alive = np.arange(n)
     h, w = ids.shape
     t = step / 2
+    # a one-pixel frame of zeros stands for "outside the image"
+    framed = np.zeros((h + 2, w + 2), np.int32)
+    framed[1:-1, 1:-1] = ids
+    flat = framed.ravel()
+    sx, sy = start[:, 0].astype(np.float32), start[:, 1].astype(np.float32)
+    dx, dy = direction[:, 0].astype(np.float32), direction[:, 1].astype(np.float32)
+    want = region.astype(np.int32)
     while alive.size and t <= max_len:
-        pos = start[alive] + t * direction[alive]
-        xi = np.rint(pos[:, 0]).astype(np.int64)
-        yi = np.rint(pos[:, 1]).astype(np.int64)
-        inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-        value = np.zeros(alive.size, np.int32)
-        value[inside] = ids[yi[inside], xi[inside]]
-        done = value != region[alive]
+        xf = sx[alive] + np.float32(t) * dx[alive]
+        yf = sy[alive] + np.float32(t) * dy[alive]
+        xi = np.clip(np.rint(xf), -1, w).astype(np.int64)
+        yi = np.clip(np.rint(yf), -1, h).astype(np.int64)
+        value = flat[(yi + 1) * (w + 2) + xi + 1]
+        done = value != want[alive]
+        pos = np.stack([xf, yf], 1) if score is not None and done.any() else None
         idx = alive[done]
         est = np.full(idx.size, t - step / 2, np.float32)
         if score is not None and idx.size:
@@ -290,10 +297,12 @@ def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.
             est = np.where(cross, t0 + (t - t0) * frac, est).astype(np.float32)
         length[idx] = est
         reached[idx] = value[done]
-        where[idx] = np.stack([yi[done], xi[done]], 1)
-        keep = ~done
-        alive = alive[keep]
-        last[alive] = np.stack([yi[keep], xi[keep]], 1)
+        where[idx, 0], where[idx, 1] = yi[done], xi[done]
+        if t > step:
+            back = np.float32(t - step)
+            last[idx, 0] = np.clip(np.rint(sy[idx] + back * dy[idx]), -1, h)
+            last[idx, 1] = np.clip(np.rint(sx[idx] + back * dx[idx]), -1, w)
+        alive = alive[~done]
         t += step
     censored = reached == 0
     length[np.isnan(length)] = max_len

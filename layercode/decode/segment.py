@@ -15,6 +15,11 @@ import numpy as np
 
 UNUSED, BLACK, WHITE = 0, 1, 2
 
+_c = np.arange(256, dtype=np.float64) / 255.0
+_LINEAR = np.where(_c <= 0.04045, _c / 12.92, ((_c + 0.055) / 1.055) ** 2.4).astype(np.float32)
+"""sRGB code value → linear light (0–1)."""
+del _c
+
 
 def lightness(rgb: np.ndarray) -> np.ndarray:
     """Lightness 0–100 (float32) from RGB uint8 (the luma of ITU-R BT.601)."""
@@ -65,17 +70,29 @@ def foreground_mask(rgb: np.ndarray, alpha: np.ndarray | None = None, erode_px: 
     return mask
 
 
-def reject_highlights_shadows(lightness: np.ndarray, mask: np.ndarray,
-                              shadow: float = 0.4, highlight: float = 1.6) -> np.ndarray:
+def reject_highlights_shadows(lightness: np.ndarray, mask: np.ndarray, shadow: float = 0.4,
+                              highlight: float = 1.6, rgb: np.ndarray | None = None,
+                              washed: float = 0.4) -> np.ndarray:
     """``mask`` without shadows and highlights (bool H×W).
 
-    ``lightness`` is 0–100. Shadows are darker than ``shadow`` × the median lightness
-    of the object, highlights brighter than ``highlight`` × the median (or L > 97).
+    ``lightness`` is 0–100. Shadows are darker than ``shadow`` × the median lightness of the
+    object, highlights brighter than ``highlight`` × the median (or L > 97). With ``rgb``,
+    specular highlights are also the pixels lighter than the median whose saturation
+    (max − min) / max is below ``washed`` × the median saturation: the light's colour has
+    replaced the material's.
     """
     if not mask.any():
         return mask
-    median = float(np.median(lightness[mask][:: max(1, int(mask.sum()) // 50000)]))
+    step = max(1, int(mask.sum()) // 50000)
+    median = float(np.median(lightness[mask][::step]))
     keep = (lightness >= shadow * median) & (lightness <= min(97.0, highlight * median))
+    if rgb is not None:
+        r, g, b = cv2.split(rgb)
+        top = cv2.max(cv2.max(r, g), b)
+        spread = cv2.subtract(top, cv2.min(cv2.min(r, g), b))
+        sat = spread.astype(np.float32) / np.maximum(top, 1).astype(np.float32)
+        med_sat = float(np.median(sat[mask][::step]))
+        keep &= ~((lightness > median) & (sat < washed * med_sat))
     return mask & keep
 
 
@@ -146,7 +163,9 @@ def fit_colour_model(features: np.ndarray, lightness: np.ndarray, max_samples: i
         return None
     pooled = weights[0] * covs[0] + weights[1] * covs[1]
     w = np.linalg.solve(pooled, means[1] - means[0])
-    c = -float(w @ (means[0] + means[1]) / 2) + float(np.log(weights[1] / weights[0]))
+    # the midpoint of the means, without the prior term: a half-and-half (anti-aliased) pixel
+    # scores 0, so the boundary between the colours is not shifted towards the rarer one
+    c = -float(w @ (means[0] + means[1]) / 2)
     d = float(np.sqrt(max((means[1] - means[0]) @ w, 0.0)))
     side = (x @ w + c) > 0
     light = lightness[pick]
@@ -160,9 +179,9 @@ def colour_features(rgb: np.ndarray, light: np.ndarray, grey: bool, shading_px: 
     """Per-pixel features for clustering (H×W×k float32).
 
     Every photo: lightness minus its local mean over ``shading_px`` within ``mask`` (slow
-    shading removed; it carries the sharp detail where JPEG subsamples the chroma). Colour photos also: the
-    chromaticities r = R/(R+G+B) and b = B/(R+G+B), which shading (a common factor on R, G,
-    B) leaves unchanged.
+    shading removed; it carries the sharp detail where JPEG subsamples the chroma). Colour
+    photos also: the chromaticities r = R/(R+G+B) and b = B/(R+G+B) of the linear-light
+    values, which shading (a common factor on R, G, B) leaves unchanged.
     """
     size = int(max(3, round(shading_px)) | 1)
     if mask is None:
@@ -173,10 +192,10 @@ def colour_features(rgb: np.ndarray, light: np.ndarray, grey: bool, shading_px: 
         detail = (light - local) * m
     if grey:
         return detail[..., None]
-    f = rgb.astype(np.float32)
-    total = cv2.transform(f, np.ones((1, 3), np.float32)) + np.float32(3.0)
-    scale = np.float32(100.0) / total
-    return np.dstack([f[..., 0] * scale, f[..., 2] * scale, detail])
+    r, _, b = cv2.split(cv2.LUT(rgb, _LINEAR.reshape(1, 256)))  # mixing happens in linear light
+    total = cv2.transform(cv2.LUT(rgb, _LINEAR.reshape(1, 256)), np.ones((1, 3), np.float32))
+    scale = np.float32(100.0) / (total + np.float32(1e-2))
+    return cv2.merge([cv2.multiply(r, scale), cv2.multiply(b, scale), detail.astype(np.float32)])
 
 
 def colour_score(features: np.ndarray, model: ColourModel) -> np.ndarray:

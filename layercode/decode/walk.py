@@ -1,13 +1,10 @@
-"""Decoding paths through the region graph (§4.2) with voting and early termination (§4.3).
+"""Decoding paths through the boundary-crossing graph (§4.2), voting and early termination (§4.3).
 
-A path starts at a marker region, steps from region to region without turning back along
-the print direction (``v_in · v_out ≥ delta``), and ends where the thickness jumps up to a
-marker. Each step is read by a small state machine over the two data thicknesses h and M·h:
-
-- from h: ratio ≈ 1 → bit 0, ≈ M → bit 1 (now M·h), ≈ N → end marker;
-- from M·h: ≈ 1 → bit 0, ≈ 1/M → bit 1 (now h), ≈ N/M → end marker;
-
-a step that fits none (e.g. thinner than h) cuts the branch.
+A walk starts where a marker meets a thin layer, crosses boundary pieces one after the other
+without turning back along the print direction (``v_in · v_out ≥ delta``) and is cut into
+the strings between the markers it passes (layers thicker than √(M·N) × the local thin
+layer). A string's bits are the paper's rule on each neighbour ratio: |log ratio| ≥ log M/2
+→ 1, else 0. Strings of one length are merged by a start-weighted bitwise majority.
 """
 
 from __future__ import annotations
@@ -22,7 +19,6 @@ import numpy as np
 from layercode import codec
 from layercode.decode.ratios import Edges
 
-INVALID, END = -1, 2
 
 
 @dataclass
@@ -120,38 +116,15 @@ def _add_slides(links, x, y, v, centres, slide_px: float, keep: int = 2) -> None
 
 @dataclass(frozen=True)
 class StepRule:
-    """Thresholds of the state machine in log units, from log M and log N."""
+    """The ratios a walk is read with, in natural-log units: log M (bit 1) and log N (marker)."""
 
     log_m: float
     log_n: float
 
-    def start(self, s: float) -> int | None:
-        """State (0 = h, 1 = M·h) after leaving a marker with log ratio ``s``, or None."""
-        mu, lam = self.log_m, self.log_n
-        if s >= -(lam - mu) + mu / 2:
-            return None
-        return 0 if s < -(lam - mu / 2) else 1
-
-    def step(self, state: int, s: float) -> tuple[int, int]:
-        """(bit or END or INVALID, next state) for a step with log ratio ``s``."""
-        mu, lam = self.log_m, self.log_n
-        if state == 0:
-            if s < -1.5 * mu:
-                return INVALID, 0
-            if s < -mu / 2:  # thinner than h: the state was wrong; read a bit 1 and resync
-                return 1, 0
-            if s < mu / 2:
-                return 0, 0
-            if s < (mu + lam) / 2:
-                return 1, 1
-            return END, 0
-        if s < -2.5 * mu:
-            return INVALID, 1
-        if s < -mu / 2:
-            return 1, 0
-        if s < max(mu / 2, (lam - mu) / 2):
-            return 0, 1
-        return END, 1
+    @property
+    def marker_cut(self) -> float:
+        """A marker stands out from a thin layer by more than this: log √(M·N)."""
+        return (self.log_m + self.log_n) / 2
 
 
 @dataclass
@@ -180,7 +153,7 @@ class Path:
 def start_crossings(graph: Graph, rule: "StepRule") -> list[tuple[int, int]]:
     """(crossing, state) pairs leaving a marker: X thicker than Y by more than the marker
     threshold (Y is then a thin layer h). Most reliable first."""
-    thr = -(rule.log_m + rule.log_n) / 2
+    thr = -rule.marker_cut
     ok = np.nonzero(np.isfinite(graph.s_start) & (graph.s_start < thr))[0]
     ok = ok[np.argsort(np.abs(graph.s_start[ok] + rule.log_n))]
     return [(int(d), 0) for d in ok.tolist() if int(d) in graph.links]
@@ -273,7 +246,7 @@ def strings_in_walk(graph: Graph, walk: tuple[int, ...], rule: "StepRule", windo
     if n < 4:
         return []
     mu = rule.log_m
-    cut = (mu + rule.log_n) / 2
+    cut = rule.marker_cut
     t = [float(v) for v in thick]
     good = [math.isfinite(v) for v in t]
     vals = sorted(v for v, g in zip(t, good) if g)
@@ -362,12 +335,13 @@ def start_weights(paths: list[Path]) -> list[float]:
 def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, accept: Callable[[int], bool],
                   delta: float = 0.35, max_pairs: int = 130, min_paths: int = 64, agree: float = 0.8,
                   min_starts: int = 3, max_paths: int = 2000, max_tries: int = 8,
-                  max_expansions: int = 40000, pair_length: int | None = None) -> tuple[dict[int, list[Path]], int]:
+                  max_expansions: int = 40000, pair_length: int | None = None,
+                  taken_out: list | None = None) -> tuple[dict[int, list[Path]], int]:
     """Walk from every start crossing in turn (round robin), cut each walk into the strings
     between its markers and group the framed strings by data length (only lengths
     ``accept`` allows; ``pair_length`` when the length is known, see :func:`strings_in_walk`).
     A string seen before (same crossings) is not counted again; each start gets at most
-    ``max_tries`` walks.
+    ``max_tries`` walks. The walks are appended to ``taken_out`` when given.
 
     Early termination: once ``min_paths`` strings of one length from ``min_starts`` distinct
     starts are in and every bit agrees at ``agree`` or more, stop. Returns (paths by length,
@@ -390,6 +364,8 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
             if tries[id(w)] < max_tries:
                 alive.append(w)
             examined += 1
+            if taken_out is not None:
+                taken_out.append(taken)
             for crossings, bits, values in strings_in_walk(graph, taken, rule, pair_length=pair_length):
                 if crossings in seen:
                     continue
@@ -408,6 +384,22 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
                     next_check *= 2
         walks = alive
     return dict(groups), examined
+
+
+def strings_of_length(graph: Graph, walks: list[tuple[int, ...]], rule: StepRule, data_bits: int) -> list[Path]:
+    """Re-read ``walks`` for strings of exactly ``data_bits`` data bits with matched markers
+    (see :func:`strings_in_walk`); used once the open search has proposed a length."""
+    seen: set[tuple[int, ...]] = set()
+    out = []
+    for taken in walks:
+        for crossings, bits, values in strings_in_walk(graph, taken, rule, pair_length=data_bits + 2):
+            if crossings in seen:
+                continue
+            seen.add(crossings)
+            path = Path(crossings, bits, taken[0], values, int(graph.x[taken[0]]))
+            if path.data_bits is not None and len(path.data_bits) == data_bits:
+                out.append(path)
+    return out
 
 
 def vote(paths: list[Path], log_m: float | None = None) -> Vote:

@@ -13,7 +13,7 @@ from typing import Callable, Iterator
 
 from layercode.errors import LayerCodeError
 from layercode.gcode.reader import GcodeStream, Layer, SliceInfo
-from layercode.gcode.state import Learned, advance, fmt
+from layercode.gcode.state import Learned, fmt
 from layercode.gcode.switch import SwitchSettings, switch_lines
 
 Z_TOL = 2e-3  # mm; CuraEngine writes Z to the µm
@@ -318,14 +318,10 @@ def emit(items: list, open_source: Callable[[str], GcodeStream], indexes: dict, 
                       and item.transform is None and nxt.transform is None)
         base = indexes[item.source].time_before[item.index] if item.transform is None else None
         out = []
-        marker = layer.lines[0]
+        marker, body = layer.marker_and_body(None if nxt is None or contiguous else max(1, body_end(item, layer)))
         out.append(f";LAYER:{n}\n" if marker.startswith(";LAYER:") else marker)
-        if nxt is None or contiguous:
-            body = layer.lines[1:]
-        else:
-            body = layer.lines[1: max(1, body_end(item, layer))]
         local = None if base is not None else item.duration + getattr(layer, "extra_seconds", 0.0)
-        out.append(_retime("".join(body), elapsed, base, local))
+        out.append(_retime(body, elapsed, base, local))
         elapsed += item.duration + getattr(layer, "extra_seconds", 0.0)
         if nxt is not None and not contiguous:
             a = body_state(item, layer)

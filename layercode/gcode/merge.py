@@ -21,10 +21,10 @@ from typing import Iterable, Iterator
 from layercode.atomic import check_not_input
 from layercode.errors import LayerCodeError
 from layercode.gcode.engine import Z_TOL, Item, Totals, emit, index_slice, switch_settings
-from layercode.gcode.reader import Layer, open_gcode, read_chunks, read_layers
+from layercode.gcode.reader import open_gcode, read_chunks, read_layers
 from layercode.gcode.splice import (SpliceReport, _reiterable, _resolve_plan, _tops, check_heights,
                                     write_blocks)
-from layercode.gcode.state import State, advance, fmt
+from layercode.gcode.thicken import Thicken
 
 DEFAULT_MAX_FLOW = 12.0  # mm³/s, a common 0.4 mm hot end
 DEFAULT_FILAMENT_DIAMETER = 1.75
@@ -82,96 +82,6 @@ def pick_fine_layers(fine_tops: list, plan, h0: float, k: int) -> list:
     return items
 
 
-class _Thicken:
-    """Rebuild a fine layer as a coarse one: Z up by ``dz``, extrusion × k, flow capped."""
-
-    def __init__(self, dz: float, k: int, max_flow: float | None, area: float, body_end: int | None = None):
-        self.dz, self.k, self.max_flow, self.area = dz, k, max_flow, area
-        self.body_end = body_end  # of the fine layer, when the first pass kept it
-        self.extra_seconds = 0.0
-
-    def __call__(self, layer: Layer, start: State) -> Layer:
-        self.extra_seconds = 0.0
-        body_end = layer.body_end if layer.body_end >= 0 else self.body_end
-        if body_end is None or body_end < 0:  # a text-only layer: find its last extrusion
-            body_end = advance(layer.lines, start.copy()).last_extrusion + 1
-        st = start.copy()
-        x, y, z, e_in, f_in = st.x, st.y, st.z, st.e, st.f
-        abs_e, abs_xyz = st.absolute_e, st.absolute_xyz
-        e_out = e_in
-        f_out = f_in
-        out = [layer.lines[0]]
-        for line in layer.lines[1: body_end]:
-            if not line.startswith(("G0 ", "G1 ", "G92")):
-                if line.startswith(("M82", "M83", "G90", "G91")):
-                    abs_e = True if line.startswith("M82") else False if line.startswith("M83") else abs_e
-                    abs_xyz = True if line.startswith("G90") else False if line.startswith("G91") else abs_xyz
-                out.append(line)
-                continue
-            code_part, _, comment = line.partition(";")
-            words = code_part.split()
-            if words[0] == "G92":
-                for w in words[1:]:
-                    if w[0] == "E":
-                        e_in = e_out = float(w[1:])
-                out.append(line)
-                continue
-            nx, ny, nz, ev, fw = x, y, z, None, None
-            for w in words[1:]:
-                a, v = w[0], float(w[1:])
-                if a == "X":
-                    nx = v if abs_xyz else x + v
-                elif a == "Y":
-                    ny = v if abs_xyz else y + v
-                elif a == "Z":
-                    nz = v if abs_xyz else z + v
-                elif a == "E":
-                    ev = v
-                elif a == "F":
-                    fw = v
-            if fw is not None:
-                f_in = fw
-            de = None if ev is None else (ev - e_in if abs_e else ev)
-            if ev is not None:
-                e_in = ev if abs_e else e_in + ev
-            moving = nx != x or ny != y
-            feed = f_in
-            if de is not None:
-                de_out = de * self.k if (de > 0 and moving) else de
-                e_out += de_out
-                if de > 0 and moving and self.max_flow:
-                    length = math.sqrt((nx - x) ** 2 + (ny - y) ** 2 + (nz - z) ** 2)
-                    volume = de_out * self.area
-                    if length > 0 and f_in > 0 and volume * f_in / (60.0 * length) > self.max_flow:
-                        feed = self.max_flow * 60.0 * length / volume
-                        self.extra_seconds += length * 60.0 / feed - length * 60.0 / f_in
-            parts = [words[0]]
-            if feed != f_out:
-                parts.append(f"F{fmt(feed, 1)}")
-                f_out = feed
-            for w in words[1:]:
-                a = w[0]
-                if a == "F":
-                    continue
-                if a == "Z" and abs_xyz:
-                    parts.append(f"Z{fmt(float(w[1:]) + self.dz, 3)}")
-                elif a == "E":
-                    parts.append(f"E{fmt(e_out if abs_e else de_out)}")
-                else:
-                    parts.append(w)
-            out.append(" ".join(parts) + (" ;" + comment.rstrip("\n") if comment else "") + "\n")
-            x, y, z = nx, ny, nz
-        start = start.copy()
-        if start.absolute_xyz:
-            start.z += self.dz
-        end = start.copy()
-        advance(out, end)
-        thick = Layer(layer.number, layer.index, layer.z + self.dz, out, start, end, len(out),
-                      layer.extruded * self.k, None, layer.move_time, -1, -1)
-        thick.extra_seconds = self.extra_seconds
-        return thick
-
-
 def merge_blocks(open_fine, plan, *, z_offset: float = 0.0, max_flow: float | None = DEFAULT_MAX_FLOW,
                  filament_diameter: float | None = None):
     """Pass 1 now; returns ``(report, blocks)`` like ``splice_blocks``."""
@@ -202,7 +112,7 @@ def merge_blocks(open_fine, plan, *, z_offset: float = 0.0, max_flow: float | No
             items.append(Item("fine", index, None, fine.duration[index]))
         else:
             dz = top + z_offset - fine.z[index]
-            items.append(Item("fine", index, _Thicken(dz, p.k, max_flow, area, fine.body_ends.get(index)),
+            items.append(Item("fine", index, Thicken(dz, p.k, max_flow, area, fine.body_ends.get(index)),
                               fine.duration[index]))
     settings = switch_settings(fine)
     switches = sum(1 for a, b in zip(items, items[1:]) if (a.transform is None) != (b.transform is None))

@@ -70,6 +70,39 @@ class Layer:
         advance(self.lines[: self.body_end], st)
         return st
 
+    def marker_and_body(self, end: int | None = None) -> tuple:
+        """(the marker line, the text of ``lines[1:end]``)."""
+        lines = self.lines
+        return lines[0], "".join(lines[1:end])
+
+
+class TextLayer(Layer):
+    """A layer of a text-only pass (``parse=False``): its ``lines`` are split from ``text`` only
+    when asked for, so layers copied whole (or skipped) are never cut into lines."""
+
+    def __init__(self, index: int, text: str):
+        self.number = self.index = index
+        self.z = float("nan")
+        self.text = text
+        self._lines = None
+        self.start = self.end = self.time_elapsed = None
+        self.body_end = self.first_z_set = self.first_extrusion = -1
+        self.extruded = self.move_time = 0.0
+
+    @property
+    def lines(self) -> list:
+        if self._lines is None:
+            self._lines = self.text.splitlines(True)
+        return self._lines
+
+    def marker_and_body(self, end: int | None = None) -> tuple:
+        if end is None and self._lines is None:
+            cut = self.text.find("\n") + 1
+            marker = self.text[:cut]
+            if cut > 0 and len(marker.splitlines()) == 1:  # no other line break (\f, \x1c, ...) inside
+                return marker, self.text[cut:]
+        return Layer.marker_and_body(self, end)
+
 
 def _line_blocks(lines: Iterable[str], size: int = 1 << 15) -> Iterator[str]:
     """Group lines (newlines added where missing) into blocks that end at a line end."""
@@ -172,7 +205,11 @@ class GcodeStream:
                 f"{self.name} has no layer markers (;LAYER:n or ;LAYER_CHANGE)",
                 "give G-code written by Cura/CuraEngine or PrusaSlicer (layer comments on)",
             )
-        advance(self.preamble, self.state, self.learned)
+        try:
+            advance(self.preamble, self.state, self.learned)
+        except ValueError as exc:
+            self.close()
+            raise malformed(self.name, "before the first layer", exc) from None
         try:
             self._parse_header()
         except LayerCodeError:
@@ -230,7 +267,10 @@ class GcodeStream:
         if not self.parse:
             return Layer(index, index, float("nan"), chunk, None, None, -1, 0.0, None, 0.0, -1, -1)
         start = self.state.copy()
-        stats = advance(chunk, self.state, self.learned, self.timing)
+        try:
+            stats = advance(chunk, self.state, self.learned, self.timing)
+        except ValueError as exc:
+            raise malformed(self.name, f"in layer {index}", exc) from None
         marker = chunk[0]
         number = index
         if marker.startswith(";LAYER:"):
@@ -253,7 +293,7 @@ class GcodeStream:
             previous = None
             for text in self._chunks:
                 if previous is not None:
-                    yield self._make_layer(previous.splitlines(True), index)
+                    yield self._make_layer(previous.splitlines(True), index) if self.parse else TextLayer(index, previous)
                     index += 1
                 previous = text
             chunk = previous.splitlines(True) if previous else []
@@ -268,7 +308,10 @@ class GcodeStream:
             layer = self._make_layer(last, index)
             self.layer_total = index + 1
             if self.parse:
-                advance(self.epilogue, self.state)
+                try:
+                    advance(self.epilogue, self.state)
+                except ValueError as exc:
+                    raise malformed(self.name, "after the last layer", exc) from None
                 self._parse_footer()
                 self._check_complete(layer)
             yield layer
@@ -281,7 +324,10 @@ class GcodeStream:
                 if chunk[i].startswith(";TIME_ELAPSED:"):
                     return chunk[: i + 1], chunk[i + 1:]
         st = self.state.copy()
-        stats = advance(chunk, st)
+        try:
+            stats = advance(chunk, st)
+        except ValueError as exc:
+            raise malformed(self.name, "in the last layer", exc) from None
         cut = stats.last_extrusion + 1 if stats.last_extrusion >= 0 else len(chunk)
         return chunk[:cut], chunk[cut:]
 
@@ -298,6 +344,12 @@ class GcodeStream:
         if self.info.slicer == "prusaslicer" and not any(l.startswith("; filament used") for l in self.epilogue):
             raise LayerCodeError(f"{self.name} is truncated: no '; filament used' footer after the last layer",
                                  "slice again or copy the whole file")
+
+
+def malformed(name: str, where: str, exc: ValueError) -> LayerCodeError:
+    """The error for a number G-code cannot hold (``float()`` refused it)."""
+    return LayerCodeError(f"{name}: a malformed number {where} ({exc})",
+                          "export the G-code again from the slicer; the file may be damaged")
 
 
 def _float(text: str):

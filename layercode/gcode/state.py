@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import math
 
+from layercode.gcode.fastpath import run_absolute, run_absolute_timed
+
 STICKY_CODES = ("M204", "M205", "M220", "M221", "M900", "M201", "M203")
 
 
@@ -35,9 +37,11 @@ class State:
 
     def copy(self) -> "State":
         other = State.__new__(State)
-        for name in State.__slots__:
-            setattr(other, name, getattr(self, name))
+        other.x, other.y, other.z, other.e, other.f = self.x, self.y, self.z, self.e, self.f
+        other.absolute_e, other.absolute_xyz, other.retracted = self.absolute_e, self.absolute_xyz, self.retracted
+        other.fw_retracted, other.fan, other.hotend, other.bed = self.fw_retracted, self.fan, self.hotend, self.bed
         other.sticky = dict(self.sticky)
+        other.inches = self.inches
         return other
 
     def __repr__(self) -> str:
@@ -115,126 +119,11 @@ def advance(lines, st: State, learned: Learned | None = None, timing: bool = Fal
     """
     out = ChunkStats()
     begin = 0
-    if not timing and st.absolute_xyz:
-        begin = _advance_fast(lines, st, learned, out)
+    if st.absolute_xyz:  # the fast paths stop at a G91; the general interpreter goes on from there
+        begin = (run_absolute_timed if timing else run_absolute)(lines, st, learned, out, _advance_full)
     if begin < len(lines):
         _advance_full(lines, st, learned, timing, out, begin)
     return out
-
-
-def _advance_fast(lines, st: State, learned, out: ChunkStats) -> int:
-    """Absolute positioning without timing: X/Y/F are compared as text and parsed once at the end.
-    Other lines go to the general interpreter one by one. Returns where it stopped (at a G91)."""
-    xs = ys = fs = None          # last X/Y/F words seen (None: take st's value)
-    x, y, z, e = st.x, st.y, st.z, st.e
-    abs_e, rho = st.absolute_e, st.retracted
-    first_z = out.first_z
-    last_ext = out.last_extrusion
-    extruded = out.extruded
-    travel = {} if learned is not None else None
-    n = len(lines)
-    i = 0
-    while i < n:
-        line = lines[i]
-        if line[0] == "G" and (line[1] == "1" or line[1] == "0") and line[2] == " ":
-            semi = line.find(";")
-            words = (line if semi < 0 else line[:semi]).split()
-            nxs, nys, nz, ev = xs, ys, z, None
-            for w in words[1:]:
-                a = w[0]
-                if a == "X":
-                    nxs = w
-                elif a == "Y":
-                    nys = w
-                elif a == "E":
-                    ev = float(w[1:])
-                elif a == "Z":
-                    nz = float(w[1:])
-                elif a == "F":
-                    fs = w
-                    if travel is not None and line[1] == "0":
-                        travel[w] = travel.get(w, 0) + 1
-            moving = False
-            if nxs is not xs:
-                moving = (float(nxs[1:]) != x) if xs is None else nxs != xs
-                xs = nxs
-                if xs is not None and ev is None:
-                    pass
-            if nys is not ys:
-                moving = moving or ((float(nys[1:]) != y) if ys is None else nys != ys)
-                ys = nys
-            if nz != z:
-                if out.first_z_set < 0:
-                    out.first_z_set = i
-                if learned is not None and nz > z:
-                    learned.z_feed = float(fs[1:]) if fs is not None else st.f
-                    if not moving and (rho > 0 or st.fw_retracted):
-                        hop = round(nz - z, 4)
-                        learned.hops[hop] = learned.hops.get(hop, 0) + 1
-                z = nz
-            if ev is not None:
-                if abs_e:
-                    de = ev - e
-                    e = ev
-                else:
-                    de = ev
-                    e += ev
-                if de > 0.0:
-                    if moving:
-                        extruded += de
-                        last_ext = i
-                        if first_z is None:
-                            first_z = z
-                            out.first_extrusion = i
-                        if rho:
-                            rho = rho - de if rho > de else 0.0
-                    else:
-                        rho = rho - de if rho > de else 0.0
-                        if learned is not None:
-                            f = float(fs[1:]) if fs is not None else st.f
-                            learned.prime_feeds[f] = learned.prime_feeds.get(f, 0) + 1
-                elif de < 0.0:
-                    rho -= de
-                    if learned is not None and not moving:
-                        f = float(fs[1:]) if fs is not None else st.f
-                        key = round(-de, 5)
-                        learned.retractions[key] = learned.retractions.get(key, 0) + 1
-                        learned.retract_feeds[f] = learned.retract_feeds.get(f, 0) + 1
-            i += 1
-            continue
-        if line.startswith("G91"):
-            break
-        if line[0] in "GM;" or line[0] == "T":
-            # hand over to the general interpreter for this one line
-            if xs is not None:
-                x = float(xs[1:])
-            if ys is not None:
-                y = float(ys[1:])
-            st.x, st.y, st.z, st.e = x, y, z, e
-            if fs is not None:
-                st.f = float(fs[1:])
-            st.absolute_e, st.retracted = abs_e, rho
-            out.first_z, out.last_extrusion, out.extruded = first_z, last_ext, extruded
-            _advance_full(lines, st, learned, False, out, i, 1)
-            x, y, z, e = st.x, st.y, st.z, st.e
-            abs_e, rho = st.absolute_e, st.retracted
-            first_z, last_ext, extruded = out.first_z, out.last_extrusion, out.extruded
-            xs = ys = fs = None
-        i += 1
-    if xs is not None:
-        x = float(xs[1:])
-    if ys is not None:
-        y = float(ys[1:])
-    st.x, st.y, st.z, st.e = x, y, z, e
-    if fs is not None:
-        st.f = float(fs[1:])
-    st.absolute_e, st.retracted = abs_e, rho
-    out.first_z, out.last_extrusion, out.extruded = first_z, last_ext, extruded
-    if travel:
-        for word, count in travel.items():
-            key = float(word[1:])
-            learned.travel_feeds[key] = learned.travel_feeds.get(key, 0) + count
-    return i
 
 
 def _advance_full(lines, st: State, learned, timing: bool, out: ChunkStats, begin: int = 0,
@@ -391,6 +280,11 @@ def _advance_full(lines, st: State, learned, timing: bool, out: ChunkStats, begi
     out.last_extrusion = last_ext
     out.extruded = extruded
     out.move_time = move_time
+
+
+def run_line(line: str, st: State) -> None:
+    """Run one line on ``st`` with the general interpreter (no statistics kept)."""
+    _advance_full((line,), st, None, False, ChunkStats(), 0, 1)
 
 
 def _word(words, letter: str, default):
