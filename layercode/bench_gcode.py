@@ -3,10 +3,12 @@
 ``python -m layercode.bench_gcode [--mb 200] [--keep DIR]``: slices a 40 mm cylinder with the real
 CuraEngine at 0.1 mm and 0.3 mm, repeats its layers with rising Z until the fine file is at least
 ``--mb`` megabytes (the coarse file follows the same part), plans a tag over the whole height and
-times reading, splice, verify and merge, each in a fresh interpreter: wall and CPU time (other
+times reading (also with move timing, as for PrusaSlicer files, which have no ``;TIME_ELAPSED``),
+splice, verify and merge, each in a fresh interpreter: wall and CPU time (other
 processes share the machine, so CPU time is the steadier figure) and that process's peak
 resident set size (``VmHWM``, else ``resource.getrusage``), which must stay flat, i.e. far below the file size.
-The files are written to a temporary folder and removed afterwards.
+A summary line per stage compares them with the targets (``--target`` MB/s of CPU time, the
+issue's 20 MB/s wall, flat memory). The files are written to a temporary folder and removed afterwards.
 """
 
 from __future__ import annotations
@@ -91,7 +93,7 @@ def generate(source: Path, target: Path, height: float, h: float, first: float) 
     return count
 
 
-STAGES = ("read", "splice", "verify", "merge")
+STAGES = ("read", "read-timed", "splice", "verify", "merge")
 ISSUE_TARGET = 20.0   # MB/s, wall clock: the issue's figure for a >= 200 MB G-code
 FLAT_MB = 64.0        # "memory stays flat": a stage may grow its process by at most this much
 
@@ -106,6 +108,8 @@ def run_stage(name: str, paths: list) -> dict:
     extra = {}
     if name == "read":
         extra["layers"] = sum(1 for _ in open_gcode(paths[0]).layers())
+    elif name == "read-timed":  # how files without ;TIME_ELAPSED (PrusaSlicer's) are read
+        extra["layers"] = sum(1 for _ in open_gcode(paths[0], timing=True).layers())
     elif name == "splice":
         extra.update(splice_files(paths[0], paths[1], LayerPlan.load(paths[2]), paths[3]).to_dict())
     elif name == "verify":
@@ -128,7 +132,7 @@ def stage(name: str, paths: list, megabytes: float, label: str | None = None) ->
         raise SystemExit(f"stage {name} failed:\n{done.stderr}")
     r = json.loads(done.stdout.strip().splitlines()[-1])
     r.update(label=label or name, mb=megabytes)
-    print(f"{name:<7} {megabytes:7.1f} MB: wall {r['wall']:6.2f} s = {megabytes / r['wall']:5.1f} MB/s, "
+    print(f"{name:<10} {megabytes:7.1f} MB: wall {r['wall']:6.2f} s = {megabytes / r['wall']:5.1f} MB/s, "
           f"CPU {r['cpu']:6.2f} s = {megabytes / r['cpu']:5.1f} MB/s; peak RSS {r['rss_peak']:5.1f} MB "
           f"(after imports {r['rss_before']:5.1f} MB)")
     return r
@@ -202,7 +206,7 @@ def main(argv=None) -> int:
         plan.save(plan_path)
         print(f"plan: {len(plan.layers)} coding layers, h = {plan.h_mm:.4g} mm, {plan.copies} copies; "
               f"python {sys.version.split()[0]}, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
-        results = [stage("read", [fine], fine_mb)]
+        results = [stage("read", [fine], fine_mb), stage("read-timed", [fine], fine_mb, "read, timed")]
         out = tmp / "spliced.gcode"
         r = stage("splice", [fine, coarse, plan_path, out], fine_mb + coarse_mb)
         results.append(r)

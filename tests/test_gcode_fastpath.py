@@ -2,9 +2,9 @@
 
 ``advance`` reads absolute-positioning G-code with shortcuts for the common move shapes (with
 and without timing); on the same random G-code it must end in the same state, statistics and
-learned settings as the general interpreter. Merge's rebuild keeps
-the state after its rewritten lines as it goes; it must equal reading those lines back. Text-only
-layers are split into lines only on demand and must still give the same text.
+learned settings as the general interpreter. Merge's rebuild keeps the state after its rewritten
+lines as it goes; it must equal reading those lines back. Text-only layers are split into lines
+only on demand and must still give the same text.
 """
 
 from __future__ import annotations

@@ -1,12 +1,11 @@
 """Fast paths of the G-code interpreter for absolute positioning (standard library only).
 
-``state.advance`` calls these for a chunk of lines while positioning is absolute; each gives
-exactly what the general interpreter (``general``, i.e. ``state._advance_full``) would give,
-stops at a ``G91`` (returning its index, from where the general interpreter goes on), and hands
-the lines it has no shortcut for to ``general`` one at a time. The common move shapes (``G1 X Y
-E``, ``G1 F X Y E``, ``G0 F X Y``, ``G1 X Y``) are read without a loop over words; comments are
-handled inline. ``st`` is a ``state.State``, ``out`` a ``state.ChunkStats``, ``learned`` a
-``state.Learned`` or None.
+``state.advance`` calls these for a chunk of lines while positioning is absolute. Each gives what
+the general interpreter (``general``, i.e. ``state._advance_full``) gives, stops at a ``G91``
+(returning its index; the general interpreter goes on from there) and hands the lines it has no
+shortcut for to ``general`` one at a time. The common move shapes (``G1 X Y E``, ``G1 F X Y E``,
+``G0 F X Y``, ``G1 X Y``) are read without a loop over words and comments are handled inline.
+``st`` is a ``state.State``, ``out`` a ``state.ChunkStats``, ``learned`` a ``state.Learned`` or None.
 """
 
 from __future__ import annotations
@@ -15,11 +14,10 @@ import math
 
 
 def run_absolute(lines, st, learned, out, general) -> int:
-    """Absolute positioning without timing: X/Y/F are compared as text and parsed once at the end.
-    The common move shapes (``G1 X Y E``, ``G1 F X Y E``, ``G0 F X Y``, ``G1 X Y``) skip the word
-    loop; comments are handled inline; other lines go to the general interpreter one by one.
-    After any non-move line X/Y are compared as numbers again (as the general interpreter would).
-    Returns where it stopped (at a G91)."""
+    """Without timing: X/Y/F words are kept as text and parsed once, at the end or before a line
+    handed to ``general``; a move's X/Y motion is a change of word since then (``X10`` after
+    ``X10.0`` counts as motion; slicers write a number the same way each time) and a change of
+    number across such a line. Returns where it stopped (at a G91)."""
     xs = ys = fs = None
     x, y, z, e = st.x, st.y, st.z, st.e
     abs_e, rho = st.absolute_e, st.retracted
@@ -231,8 +229,26 @@ def run_absolute_timed(lines, st, learned, out, general) -> int:
             nz, ev = z, None
             if nw == 4:
                 _, xw, yw, ew = words
-                if xw[0] == "X" and yw[0] == "Y" and ew[0] == "E":
+                if xw[0] == "X" and yw[0] == "Y" and ew[0] == "E":  # G1 X Y E: no Z, all inline
                     nx, ny, ev = float(xw[1:]), float(yw[1:]), float(ew[1:])
+                    xy = nx != x or ny != y
+                    if f > 0:
+                        d = sqrt((nx - x) ** 2 + (ny - y) ** 2)  # the Z term would add +0.0
+                        if d == 0.0:
+                            d = abs(ev - e if abs_e else ev)
+                        move_time += d * 60.0 / f
+                    x, y = nx, ny
+                    if abs_e:
+                        de = ev - e
+                        e = ev
+                    else:
+                        de = ev
+                        e += ev
+                    if xy and de > 0.0 and not rho and first_z is not None:
+                        extruded += de
+                        last_ext = i
+                        continue
+                    nw = -1
                 else:
                     nw = 0
             elif nw == 3:
@@ -259,39 +275,38 @@ def run_absolute_timed(lines, st, learned, out, general) -> int:
                         f = float(w[1:])
                         if travel is not None and head == "G0 ":
                             travel[f] = travel.get(f, 0) + 1
-            xy = nx != x or ny != y
-            if f > 0:
-                if nz == z:  # the Z term is +0.0, which leaves the sum as it is
-                    d = sqrt((nx - x) ** 2 + (ny - y) ** 2)
+            if nw >= 0:
+                xy = nx != x or ny != y
+                if f > 0:
+                    if nz == z:  # the Z term is +0.0, which leaves the sum as it is
+                        d = sqrt((nx - x) ** 2 + (ny - y) ** 2)
+                    else:
+                        d = sqrt((nx - x) ** 2 + (ny - y) ** 2 + (nz - z) ** 2)
+                    if d == 0.0 and ev is not None:
+                        d = abs(ev - e if abs_e else ev)
+                    move_time += d * 60.0 / f
+                x, y = nx, ny
+                if nz != z:
+                    if out.first_z_set < 0:
+                        out.first_z_set = i
+                    if learned is not None and nz > z:
+                        learned.z_feed = f
+                        if not xy and (rho > 0 or st.fw_retracted):
+                            hop = round(nz - z, 4)
+                            learned.hops[hop] = learned.hops.get(hop, 0) + 1
+                    z = nz
+                if ev is None:
+                    continue
+                if abs_e:
+                    de = ev - e
+                    e = ev
                 else:
-                    d = sqrt((nx - x) ** 2 + (ny - y) ** 2 + (nz - z) ** 2)
-                if d == 0.0 and ev is not None:
-                    d = abs(ev - e if abs_e else ev)
-                move_time += d * 60.0 / f
-            x, y = nx, ny
-            if nz != z:
-                if out.first_z_set < 0:
-                    out.first_z_set = i
-                if learned is not None and nz > z:
-                    learned.z_feed = f
-                    if not xy and (rho > 0 or st.fw_retracted):
-                        hop = round(nz - z, 4)
-                        learned.hops[hop] = learned.hops.get(hop, 0) + 1
-                z = nz
-            if ev is None:
-                continue
-            if abs_e:
-                de = ev - e
-                e = ev
-            else:
-                de = ev
-                e += ev
+                    de = ev
+                    e += ev
             if de > 0.0:
                 if xy:
                     extruded += de
                     last_ext = i
-                    if first_z is not None and not rho:  # the common case: primed, past the first extrusion
-                        continue
                     if first_z is None:
                         first_z = z
                         out.first_extrusion = i
