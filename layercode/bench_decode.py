@@ -2,7 +2,8 @@
 
 For renders/successful, renders/failed and jpeg (all 1,500 unless ``--limit``), prints the
 images read correctly, misread (a tag reported, wrong code), refused (no tag reported), and
-the median and 95th-percentile decode seconds per image (file reading excluded). The truth
+the median and 95th-percentile decode seconds per image (file reading excluded), and how
+often the best candidate string was right, reported or not (what reading alone achieves). The truth
 is the file name ``<code>_<view>``: the code in decimal, 24 bits, most significant bit first;
 images are decoded with ``--raw --bits 24`` (``--no-hint`` lets the decoder find the length).
 """
@@ -29,12 +30,13 @@ def run_set(files: list[Path], hint: bool, verbose: bool) -> dict:
 
     from layercode.decode import decode_file
 
-    correct = misread = refused = 0
+    correct = misread = refused = candidate = 0
     seconds = []
     for f in files:
         result = decode_file(f, bits=24 if hint else None, check="none")
         seconds.append(result.seconds)
         expected = truth_of(f)
+        candidate += bool(result.bits) and result.bits == format(expected, "024b")
         if not result.found:
             refused += 1
             verdict = "refused"
@@ -49,6 +51,7 @@ def run_set(files: list[Path], hint: bool, verbose: bool) -> dict:
                   flush=True)
     s = np.array(seconds) if seconds else np.zeros(1)
     return {"images": len(files), "correct": correct, "misread": misread, "refused": refused,
+            "candidate_right": candidate,
             "median_s": float(np.median(s)), "p95_s": float(np.percentile(s, 95))}
 
 
@@ -56,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m layercode.bench_decode", description=__doc__.split("\n")[0])
     parser.add_argument("--sets", default="successful,failed,jpeg", help="comma list of: successful, failed, jpeg")
     parser.add_argument("--limit", type=int, default=None, help="at most this many images per set (first by name)")
+    parser.add_argument("--step", type=int, default=1, help="every STEP-th JPEG (by name)")
     parser.add_argument("--data", type=Path, default=DATA, help="the paper data folder")
     parser.add_argument("--no-hint", action="store_true", help="do not tell the decoder the length (24 bits)")
     parser.add_argument("--json", action="store_true", help="print one JSON object per set")
@@ -71,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: unknown set {name!r}; use {', '.join(SETS)}", file=sys.stderr)
             return 2
         folder, pattern = SETS[name]
-        files = sorted((args.data / folder).glob(pattern))[: args.limit]
+        files = sorted((args.data / folder).glob(pattern))[:: max(1, args.step) if name == "jpeg" else 1][: args.limit]
         stats = run_set(files, not args.no_hint, args.verbose)
         for k in total:
             total[k] += stats[k]
@@ -80,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             print(f"{name:>10}: {stats['images']:5d} images  correct {stats['correct']:5d}  "
                   f"misread {stats['misread']:4d}  refused {stats['refused']:5d}  "
+                  f"best-candidate right {stats['candidate_right']:4d}  "
                   f"median {stats['median_s']:.3f} s  p95 {stats['p95_s']:.3f} s", flush=True)
     n = max(total["images"], 1)
     summary = (f"{'all':>10}: {total['images']:5d} images  correct {total['correct']:5d} "

@@ -1,5 +1,7 @@
 """The one error type the CLI turns into a clear message (standard library only)."""
 
+from __future__ import annotations
+
 
 class LayerCodeError(Exception):
     """A problem with the user's input or environment.
