@@ -19,11 +19,11 @@ import pytest
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "paper"
 SUCCESSFUL = sorted((DATA / "renders" / "successful").glob("*.png"))
 FAILED = sorted((DATA / "renders" / "failed").glob("*.png"))
-JPEG_SAMPLE = sorted((DATA / "jpeg").glob("*.jpg"))[::50]  # 30 fixed images
+JPEG_SAMPLE = sorted((DATA / "jpeg").glob("*.jpg"))[::20]  # 75 fixed images
 
 FLOOR_SUCCESSFUL = 3
-FLOOR_FAILED = 0
-FLOOR_JPEG = 3
+FLOOR_FAILED = 1
+FLOOR_JPEG = 7
 
 
 def need(files):

@@ -51,8 +51,9 @@ class Settings:
     max_expansions: int = 20000
     # Abstention (calibrated on the authors' images, raw 24-bit payloads, see docs/decoder.md):
     accept_exact: int = 4             # start crossings whose string equals the voted bits
-    accept_agreement: float = 0.6     # weighted share of the majority, for every bit
-    accept_margin: float = 0.3        # |median |log ratio| − log M/2| / (log M/2), for every bit
+    accept_agreement: float = 0.55    # weighted share of the majority, for every bit
+    accept_margin: float = 0.25       # |weighted median |log ratio| − log M/2| / (log M/2), every bit
+    accept_orientation: float = 0.9   # weighted share of the strings read in the voted direction
     accept_share: float = 0.34        # share of the starts that read the chosen length
     open_raw_share: float = 0.5       # the same for a raw payload of unknown length
     open_raw_min_bits: int = 8        # shortest raw payload accepted without a length hint
@@ -265,7 +266,7 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
                           paths=v.count, format=fmt.to_dict(), stages=stages, detail=detail)
     stages.update(min_agreement=round(v.min_agreement, 3), share=round(share, 3), vote_starts=v.starts,
                   exact_starts=v.exact, exact_markers=v.exact_markers,
-                  min_margin=round(v.min_margin, 3))
+                  min_margin=round(v.min_margin, 3), orientation=round(v.orientation, 3))
     checked = not fmt.is_raw
     need_exact = settings.checked_exact if checked else settings.accept_exact
     need_agree = settings.checked_agreement if checked else settings.accept_agreement
@@ -279,6 +280,8 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
         reasons.append(f"a bit is uncertain (agreement {v.min_agreement:.2f})")
     if v.min_margin < need_margin:
         reasons.append(f"a bit's thickness ratio is too close to the threshold (margin {v.min_margin:.2f})")
+    if not checked and v.orientation < settings.accept_orientation:
+        reasons.append(f"paths disagree on the reading direction ({v.orientation:.0%} agree)")
     open_raw = bits is None and fmt.is_raw  # nothing but agreement vouches for the length
     if open_raw and length < settings.open_raw_min_bits:
         reasons.append(f"{length} bits without a check is too short to trust; give --bits")

@@ -192,8 +192,9 @@ def colour_features(rgb: np.ndarray, light: np.ndarray, grey: bool, shading_px: 
         detail = (light - local) * m
     if grey:
         return detail[..., None]
-    r, _, b = cv2.split(cv2.LUT(rgb, _LINEAR.reshape(1, 256)))  # mixing happens in linear light
-    total = cv2.transform(cv2.LUT(rgb, _LINEAR.reshape(1, 256)), np.ones((1, 3), np.float32))
+    linear = cv2.LUT(rgb, _LINEAR.reshape(1, 256))  # mixing happens in linear light
+    r, _, b = cv2.split(linear)
+    total = cv2.transform(linear, np.ones((1, 3), np.float32))
     scale = np.float32(100.0) / (total + np.float32(1e-2))
     return cv2.merge([cv2.multiply(r, scale), cv2.multiply(b, scale), detail.astype(np.float32)])
 

@@ -96,22 +96,28 @@ def build_graph(edges: Edges, samples, min_share: float = 0.2, min_count: int = 
 
 
 def _add_slides(links, x, y, v, centres, slide_px: float, keep: int = 2) -> None:
+    dead = np.array([d for d in range(len(x)) if d not in links], np.int64)
+    if dead.size == 0:
+        return
+    c = np.repeat(centres, 2, axis=0)
     order = np.argsort(x, kind="stable")
     bounds = np.searchsorted(x[order], np.arange(int(x.max(initial=0)) + 2))
-    c = np.repeat(centres, 2, axis=0)
-    for d in [d for d in range(len(x)) if d not in links]:
-        region = y[d]
-        out = order[bounds[region]: bounds[region + 1]]
-        out = out[(out >> 1) != (d >> 1)]
-        if out.size == 0:
-            continue
-        delta = c[out] - c[d]
-        ahead = delta @ v[d]
-        dist = np.hypot(delta[:, 0], delta[:, 1])
-        ok = (ahead >= 0) & (dist <= slide_px) & (v[out] @ v[d] >= 0.6)
-        if ok.any():
-            cand = out[ok][np.argsort(dist[ok])[:keep]]
-            links[d] = cand.tolist()
+    # every (dead end, crossing out of the region it entered) pair, region by region
+    lo, hi = bounds[y[dead]], bounds[y[dead] + 1]
+    count = hi - lo
+    d = np.repeat(dead, count)
+    first = np.repeat(lo - np.r_[0, np.cumsum(count)[:-1]], count)
+    out = order[np.arange(int(count.sum())) + first]
+    delta = c[out] - c[d]
+    ahead = (delta * v[d]).sum(1)
+    dist = np.hypot(delta[:, 0], delta[:, 1])
+    ok = ((out >> 1) != (d >> 1)) & (ahead >= 0) & (dist <= slide_px) & ((v[out] * v[d]).sum(1) >= 0.6)
+    d, out, dist = d[ok], out[ok], dist[ok]
+    pick = np.lexsort((dist, d))  # per dead end, nearest first (ties: crossing order)
+    d, out = d[pick], out[pick]
+    rank = np.arange(len(d)) - np.searchsorted(d, d)
+    for a, b in zip(d[rank < keep].tolist(), out[rank < keep].tolist()):
+        links.setdefault(a, []).append(b)
 
 
 @dataclass(frozen=True)
@@ -228,6 +234,25 @@ def layer_profile(graph: Graph, walk: tuple[int, ...]) -> tuple[np.ndarray, np.n
     return thick, s
 
 
+def _marker_scores(thick: np.ndarray, median: float, first_cut: float, window: int) -> list[float]:
+    """Each layer's log thickness above its local thin-layer level: the 25th percentile
+    (lower of the sorted values at index count // 4) of the layers within ``window`` that are
+    not marker-like on the raw profile (``thick − median < first_cut``); −inf where the
+    layer is unmeasured or fewer than 3 neighbours are usable."""
+    n = len(thick)
+    good = np.isfinite(thick)
+    usable = good & (np.where(good, thick, np.inf) - median < first_cut)
+    padded = np.full(n + 2 * window, np.inf)
+    padded[window: window + n] = np.where(usable, thick, np.inf)
+    near = np.sort(np.lib.stride_tricks.sliding_window_view(padded, 2 * window + 1), axis=1)
+    cum = np.r_[0, np.cumsum(usable)]
+    at = np.arange(n)
+    count = cum[np.minimum(n, at + window + 1)] - cum[np.maximum(0, at - window)]
+    level = near[at, np.minimum(count // 4, 2 * window)]
+    score = np.where(good & (count >= 3), thick - level, -np.inf)
+    return score.tolist()
+
+
 def strings_in_walk(graph: Graph, walk: tuple[int, ...], rule: "StepRule", window: int = 4,
                     pair_length: int | None = None):
     """The framed strings of one walk: [(crossings from marker to marker, pair bits, ratios)].
@@ -241,10 +266,10 @@ def strings_in_walk(graph: Graph, walk: tuple[int, ...], rule: "StepRule", windo
     both stand out by at least (cut − log M / 2), with no layer between them standing out
     by more than the cut — a single noisy marker then does not lose the string.
     """
-    thick, s = layer_profile(graph, walk)
     n = len(walk)
-    if n < 4:
-        return []
+    if n < 4 or (pair_length is not None and n < pair_length + 2):
+        return []  # too short for any string (of that length)
+    thick, s = layer_profile(graph, walk)
     mu = rule.log_m
     cut = rule.marker_cut
     t = [float(v) for v in thick]
@@ -254,14 +279,7 @@ def strings_in_walk(graph: Graph, walk: tuple[int, ...], rule: "StepRule", windo
         return []
     median = vals[len(vals) // 2]
     # first guess of markers from the raw profile, then a local baseline without them
-    usable = [g and v - median < cut - mu / 2 for v, g in zip(t, good)]
-    score = [-math.inf] * n
-    for i in range(n):
-        if not good[i]:
-            continue
-        near = sorted(t[j] for j in range(max(0, i - window), min(n, i + window + 1)) if usable[j])
-        if len(near) >= 3:
-            score[i] = t[i] - near[len(near) // 4]
+    score = _marker_scores(np.asarray(thick, float), median, cut - mu / 2, window)
     out = []
 
     def emit(i, j):
@@ -293,7 +311,9 @@ class Vote:
     """Bitwise majority over the data strings of one length: ``bits``, per-bit
     ``agreement`` (weighted share of the majority), ``count`` (paths), ``starts`` (distinct
     start crossings: the independent evidence), ``exact`` (starts with a string equal to
-    the voted bits), ``exact_markers`` (distinct start marker regions among those), ``margin`` (per bit: how far the median |log ratio| lies from the bit
+    the voted bits), ``exact_markers`` (distinct start marker regions among those),
+    ``orientation`` (see :func:`orientation_share`), ``margin`` (per bit: how far the
+    start-weighted median |log ratio| lies from the bit
     threshold log M / 2, in units of that threshold) and the ``paths``.
 
     Each start crossing carries weight 1 shared by its paths, so one well-connected start
@@ -308,6 +328,7 @@ class Vote:
     exact_markers: int = 0
     margin: list[float] = field(default_factory=list)
     paths: list[Path] = field(default_factory=list)
+    orientation: float = 1.0
 
     @property
     def min_margin(self) -> float:
@@ -402,6 +423,17 @@ def strings_of_length(graph: Graph, walks: list[tuple[int, ...]], rule: StepRule
     return out
 
 
+def weighted_median(values: np.ndarray, weights: list[float]) -> np.ndarray:
+    """Per column of ``values`` (n×k) the weighted median (the lowest value whose cumulative
+    weight reaches half the total)."""
+    w = np.asarray(weights, float)
+    order = np.argsort(values, axis=0, kind="stable")
+    cum = np.cumsum(w[order], axis=0)
+    at = (cum >= cum[-1] / 2 - 1e-12).argmax(axis=0)
+    cols = np.arange(values.shape[1])
+    return values[order[at, cols], cols]
+
+
 def vote(paths: list[Path], log_m: float | None = None) -> Vote:
     """Start-weighted bitwise majority vote over paths that all give the same data length;
     with ``log_m`` also each bit's margin."""
@@ -413,9 +445,23 @@ def vote(paths: list[Path], log_m: float | None = None) -> Vote:
     if log_m is not None and all(len(p.data_ratios) == len(bits) for p in paths):
         values = np.array([p.data_ratios for p in paths], float)
         half = log_m / 2
-        margin = (np.abs(np.median(values, axis=0) - half) / half).tolist()
+        margin = (np.abs(weighted_median(values, start_weights(paths)) - half) / half).tolist()
     return Vote(bits, agreement, len(paths), len({p.start for p in paths}), exact, exact_markers, margin,
-                list(paths))
+                list(paths), orientation_share(strings, bits, start_weights(paths)))
+
+
+def orientation_share(strings: list[str], bits: str, weights: list[float]) -> float:
+    """Weighted share of the data strings that read ``bits`` in its own direction: nearer (in
+    Hamming distance) to ``bits`` than to ``bits`` reversed. Guard bits misread at both ends
+    turn a string round; a vote mixing both directions may have settled on the wrong one."""
+    back = bits[::-1]
+    if back == bits:
+        return 1.0
+    w = np.asarray(weights, float)
+    arr = np.array([[c == "1" for c in s] for s in strings], bool)
+    fwd = np.array([c == "1" for c in bits], bool)
+    near = (arr != fwd).sum(1) < (arr != fwd[::-1]).sum(1)
+    return float(w[near].sum() / w.sum())
 
 
 def length_counts(groups: dict[int, list[Path]]) -> Counter:

@@ -1,0 +1,94 @@
+"""The walk module's numeric helpers: local marker scores, the start-weighted median and margin,
+and the slides at dead ends."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from layercode.decode import walk
+
+
+def reference_scores(thick, median, first_cut, window):
+    """The plain-Python definition: layer minus the 25th percentile (index count // 4 of the
+    sorted values) of the usable layers within ``window``; −inf with < 3 usable."""
+    n = len(thick)
+    good = [math.isfinite(v) for v in thick]
+    usable = [g and v - median < first_cut for v, g in zip(thick, good)]
+    out = []
+    for i in range(n):
+        near = sorted(thick[j] for j in range(max(0, i - window), min(n, i + window + 1)) if usable[j])
+        out.append(thick[i] - near[len(near) // 4] if good[i] and len(near) >= 3 else -math.inf)
+    return out
+
+
+def test_marker_scores_match_the_definition():
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        n = int(rng.integers(1, 40))
+        thick = rng.normal(1.0, 0.4, n)
+        thick[rng.random(n) < 0.15] = np.nan
+        thick[rng.random(n) < 0.1] += 1.4  # marker-like layers
+        window = int(rng.integers(1, 6))
+        got = walk._marker_scores(thick, 1.0, 0.9, window)
+        want = reference_scores(thick.tolist(), 1.0, 0.9, window)
+        assert np.allclose(got, want, equal_nan=False), (trial, got, want)
+
+
+def test_weighted_median():
+    values = np.array([[1.0, 5.0], [2.0, 4.0], [3.0, 3.0], [10.0, 0.0]])
+    assert walk.weighted_median(values, [1, 1, 1, 1]).tolist() == [2.0, 3.0]  # the lower median
+    assert walk.weighted_median(values[:3], [1, 1, 1]).tolist() == np.median(values[:3], axis=0).tolist()
+    assert walk.weighted_median(values, [0.1, 0.1, 0.1, 5.0]).tolist() == [10.0, 0.0]
+
+
+def test_margin_weights_each_start_once():
+    log_m = math.log(2.0)
+    clear = (0.02,) + (0.7,) * 3 + (0.7,)   # guard, three bits 1, guard
+    # start 1: one clear string; start 2: one clear string; start 3: many strings whose
+    # second bit sits on the threshold — unweighted they would be the median
+    paths = [walk.Path((i,), "01111", start=1, ratios=clear) for i in range(1)]
+    paths += [walk.Path((10,), "01111", start=2, ratios=clear)]
+    near = (0.02, 0.7, log_m / 2 + 0.001, 0.7, 0.7)
+    paths += [walk.Path((20 + i,), "01111", start=3, ratios=near) for i in range(6)]
+    v = walk.vote(paths, log_m)
+    assert v.bits == "111" and v.starts == 3
+    assert v.min_margin > 0.9  # two of three starts read the bit clearly
+    unweighted = np.median(np.array([p.data_ratios for p in paths]), axis=0)
+    assert abs(unweighted[1] - log_m / 2) / (log_m / 2) < 0.01
+
+
+def test_slides_link_dead_ends_to_the_nearest_crossings_ahead():
+    # piece k joins regions (a, b): crossing 2k goes a → b, 2k + 1 goes b → a. Out of
+    # region 2: piece 1 near and ahead of piece 0, piece 2 too far, piece 3 behind.
+    pairs = [(1, 2), (2, 3), (2, 4), (2, 5)]
+    x = np.array([r for a, b in pairs for r in (a, b)], np.int64)
+    y = np.array([r for a, b in pairs for r in (b, a)], np.int64)
+    v = np.tile([[1.0, 0.0], [-1.0, 0.0]], (4, 1))
+    centres = np.array([[0.0, 0.0], [3.0, 0.5], [30.0, 0.0], [-3.0, 0.0]])
+    links = {}
+    walk._add_slides(links, x, y, v, centres, slide_px=10.0)
+    assert links[0] == [2]  # 1 → 2, slides to 2 → 3
+    assert links[3] == [1]  # 3 → 2, slides back out to 2 → 1 (piece 3 faces the other way)
+    assert 1 not in links or all(d >> 1 != 0 for d in links[1])
+
+
+def test_orientation_share_counts_strings_read_backwards():
+    bits = "110100"
+    back = bits[::-1]
+    assert walk.orientation_share([bits, bits, bits], bits, [1, 1, 1]) == 1.0
+    assert walk.orientation_share([bits, back, "110101"], bits, [1, 1, 1]) == 2 / 3
+    assert walk.orientation_share([bits, back, back], bits, [1.0, 0.25, 0.25]) == 2 / 3
+    assert walk.orientation_share(["0110", "0110"], "0110", [1, 1]) == 1.0  # a palindrome reads both ways
+
+
+def test_vote_reports_mixed_directions():
+    log_m = math.log(2.0)
+    forward = [walk.Path((i,), "01101", start=i, ratios=(0.0, 0.7, 0.7, 0.0, 0.7)) for i in (1, 2)]
+    # a string whose guards were both misread: "1 100 0" is taken as reversed → "001"
+    turned = walk.Path((3,), "11000", start=3, ratios=(0.7, 0.7, 0.0, 0.0, 0.0))
+    assert forward[0].data_bits == "110" and turned.data_bits == "001"
+    v = walk.vote(forward + [turned], log_m)
+    assert v.bits == "110" and abs(v.orientation - 2 / 3) < 1e-9
+    assert walk.vote(forward, log_m).orientation == 1.0
