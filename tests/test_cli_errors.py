@@ -309,8 +309,6 @@ def test_gcode_output_equal_to_the_plan_is_refused(files, tmp_path, action):
     expect_error(done, "same file|input")
 
 
-@pytest.mark.xfail(strict=True, reason="layercode/commands/decode.py (not this area): --ecc and -N are checked "
-                                       "only together with --bits / -M; an odd --ecc gives 'no tag found'")
 def test_decode_refuses_an_odd_ecc(files):
     expect_error(cli("decode", files["good"] / "photo.png", "--ecc", 3), "even")
 
@@ -440,3 +438,17 @@ def test_cad_build_refuses_a_file_as_its_output_folder(tmp_path):
                           text=True, timeout=120)
     expect_error(done, "not a folder")
     assert sorted(os.listdir(tmp_path)) == ["plate.step"] and target.read_text() == "not a folder"
+
+
+def test_decode_overlays_must_not_collide(tmp_path):
+    import cv2
+    import numpy as np
+
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        cv2.imwrite(str(tmp_path / folder / "x.png"), np.zeros((20, 20, 3), np.uint8))
+    (tmp_path / "out").mkdir()
+    done = cli("decode", tmp_path / "a" / "x.png", tmp_path / "b" / "x.png", "--overlay",
+               str(tmp_path / "out" / "{stem}.png"))
+    expect_error(done, "same overlay")
+    assert os.listdir(tmp_path / "out") == []

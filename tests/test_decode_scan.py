@@ -140,3 +140,29 @@ def test_never_misreads_the_successful_renders():
     for f in files:
         res = scan_decode(read_photo(f), bits=24, check="none")
         assert res is None or res.id == int(f.stem.split("_")[0]), f.name
+
+
+def test_read_tag_falls_back_to_the_scan_only_when_asked(monkeypatch):
+    import layercode.decode.readers as readers
+    from layercode.decode.io import photo_from_array
+    from layercode.decode.result import DecodeResult
+
+    rgb, alpha = stripes(codec.encode_units(BITS), angle_deg=35.0)
+    photo = photo_from_array(rgb, alpha)
+    refused = DecodeResult(found=False, reason="graph refused (forced by the test)", seconds=0.01)
+    monkeypatch.setattr(readers, "decode_image", lambda photo, **kw: refused)
+    assert readers.read_tag(photo, "graph", bits=8, check="crc8") is refused
+    both = readers.read_tag(photo, "both", bits=8, check="crc8")
+    assert both.found and both.id == ID and both.check == "ok"
+    assert both.stages["reader"] == "scan" and both.stages["graph_reason"] == refused.reason
+    assert both.seconds > refused.seconds
+
+
+def test_read_tag_keeps_the_refusal_when_the_scan_refuses_too():
+    from layercode.decode.io import photo_from_array
+    from layercode.decode.readers import read_tag
+
+    rng = np.random.default_rng(3)
+    rgb = rng.integers(0, 255, (200, 200, 3), dtype=np.uint8)
+    result = read_tag(photo_from_array(rgb, np.full((200, 200), 255, np.uint8)), "both")
+    assert not result.found and result.reason and "scan" in result.stages

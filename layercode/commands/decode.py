@@ -30,6 +30,9 @@ def register(sub) -> None:
     p.add_argument("--overlay", metavar="OUT.png",
                    help="write a picture of the regions, paths and bits (one image only, or use {stem} "
                         "in the name, e.g. out/{stem}_overlay.png)")
+    p.add_argument("--reader", choices=("graph", "both"), default="graph",
+                   help="graph: the region-graph decoder (default); both: also the profile scan where the "
+                        "graph decoder finds nothing")
     p.set_defaults(func=run)
 
 
@@ -53,26 +56,28 @@ def run(args: argparse.Namespace) -> int:
         raise LayerCodeError("--raw carries no check bits", "drop --check/--ecc, or drop --raw")
     check = "none" if args.raw else (args.check or "crc8")
     ecc = 0 if args.raw else args.ecc
-    if args.bits is not None:
-        PayloadFormat(bits=args.bits, check=check, ecc_symbols=ecc)  # validates
+    PayloadFormat(bits=args.bits if args.bits is not None else 1, check=check, ecc_symbols=ecc)  # validates
     N = args.N if args.N is not None else codec.DEFAULT_N
-    if args.M is not None:
-        codec.check_parameters(args.M, N)
+    codec.check_parameters(args.M if args.M is not None else codec.DEFAULT_M, N)
     if args.overlay:
-        for image in args.images:
-            target = _overlay_path(args.overlay, image, len(args.images))
+        targets = [_overlay_path(args.overlay, image, len(args.images)) for image in args.images]
+        if len(set(targets)) != len(targets):
+            raise LayerCodeError("two images would write the same overlay file",
+                                 "images with the same name in different folders need distinct overlay names")
+        for target in targets:
             check_not_input(target, *args.images)
 
     import cv2
 
-    from layercode.decode import decode_image, read_photo
+    from layercode.decode import read_photo
+    from layercode.decode.readers import read_tag
     from layercode.decode.overlay import draw_overlay
 
     status = 0
     for image in args.images:
         try:
             photo = read_photo(image)
-            result = decode_image(photo, bits=args.bits, check=check, ecc_symbols=ecc, M=args.M, N=N,
+            result = read_tag(photo, args.reader, bits=args.bits, check=check, ecc_symbols=ecc, M=args.M, N=N,
                                   keep_detail=bool(args.overlay))
         except LayerCodeError as exc:
             if len(args.images) == 1:
