@@ -92,3 +92,38 @@ def test_vote_reports_mixed_directions():
     v = walk.vote(forward + [turned], log_m)
     assert v.bits == "110" and abs(v.orientation - 2 / 3) < 1e-9
     assert walk.vote(forward, log_m).orientation == 1.0
+
+
+def profile_graph(units):
+    """A walk entering layers of ``units`` × h (the walk's start region: a marker)."""
+    n = len(units)
+    return walk.Graph(links={}, s=np.r_[np.log(1 / 4), np.diff(np.log(units))],
+                      ly=np.log(np.array(units, float) * 6.0), s_end=np.full(n, np.nan),
+                      s_start=np.full(n, np.nan), v=np.zeros((n, 2)), x=np.zeros(n, int), y=np.zeros(n, int))
+
+
+def test_direction_from_guards_and_layer_levels():
+    log_m = math.log(2.0)
+    rule = walk.StepRule(log_m, math.log(4))
+    # a copy of data "110": h h | 2h h h | 2h (guard), then the end marker; read forwards
+    units = [1, 1, 2, 1, 1, 2, 4, 1, 1]  # (two layers of the next copy: the marker has neighbours)
+    graph = profile_graph(units)
+    ((crossings, bits, values),) = walk.strings_in_walk(graph, tuple(range(len(units))), rule)
+    path = walk.make_path(graph, crossings, bits, values, 0)
+    assert bits == "01101" and path.forward and path.data_bits == "110"
+    assert walk.direction_evidence(np.log(units[:6]), values) > 0
+    # the same walk backwards: the h h end comes last
+    back = [2, 1, 1, 2, 1, 1, 4, 1, 1]
+    graph = profile_graph(back)
+    ((crossings, bits, values),) = walk.strings_in_walk(graph, tuple(range(len(back))), rule)
+    path = walk.make_path(graph, crossings, bits, values, 0)
+    assert bits == "10110" and not path.forward and path.data_bits == "110"
+    # both guards misread ("1 … 0"), the layer levels still show the thin pair at the start
+    thick = np.log([1.0, 1.6, 2.0, 1.0, 1.0, 2.0])
+    steps = (0.5, 0.2, -0.7, 0.0, 0.7)
+    assert walk.direction_evidence(thick, steps) > 0
+    turned = walk.Path((1,), "11100", ratios=steps, forward=True)
+    assert turned.data_bits == "110" and turned.data_ratios == (0.2, 0.7, 0.0)
+    assert walk.Path((1,), "11100", ratios=steps).data_bits == "011"  # guards alone: reversed
+    # unframed strings stay out whatever the direction
+    assert walk.Path((1,), "01100", forward=True).data_bits is None

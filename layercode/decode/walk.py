@@ -4,7 +4,9 @@ A walk starts where a marker meets a thin layer, crosses boundary pieces one aft
 without turning back along the print direction (``v_in · v_out ≥ delta``) and is cut into
 the strings between the markers it passes (layers thicker than √(M·N) × the local thin
 layer). A string's bits are the paper's rule on each neighbour ratio: |log ratio| ≥ log M/2
-→ 1, else 0. Strings of one length are merged by a start-weighted bitwise majority.
+→ 1, else 0; its reading direction weighs the guard ratios together with the thickness
+levels of its end layers (:func:`direction_evidence`). Strings of one length are merged by a
+start-weighted bitwise majority.
 """
 
 from __future__ import annotations
@@ -137,23 +139,58 @@ class StepRule:
 class Path:
     """One decoding path: the crossings taken (first from the start marker, last into the end
     marker), the pair bits read between the markers (printed or reversed order), the start
-    crossing of its walk, the log ratio behind each pair bit and the start marker's region."""
+    crossing of its walk, the log ratio behind each pair bit, the start marker's region and
+    the reading direction (True: printed order; None: from the guard bits alone)."""
 
     crossings: tuple[int, ...]
     pair_bits: str
     start: int = -1
     ratios: tuple[float, ...] = ()
     marker: int = -1
+    forward: bool | None = None
+
+    def _printed(self) -> bool:
+        return self.pair_bits[:1] == "0" if self.forward is None else self.forward
 
     @property
     def data_bits(self) -> str | None:
-        return codec.frame_from_pair_bits(self.pair_bits)
+        """The data bits in printed order; None unless the guard bits frame the string."""
+        if codec.frame_from_pair_bits(self.pair_bits) is None:
+            return None
+        inner = self.pair_bits[1:-1]
+        return inner if self._printed() else inner[::-1]
 
     @property
     def data_ratios(self) -> tuple[float, ...]:
         """|log ratio| of each data bit, in the order of :attr:`data_bits`."""
         values = tuple(abs(v) for v in self.ratios[1:-1])
-        return values if self.pair_bits[:1] == "0" else values[::-1]
+        return values if self._printed() else values[::-1]
+
+
+def direction_evidence(thick: np.ndarray, steps) -> float:
+    """How strongly a string's layers read in printed order (log units; > 0: printed order).
+
+    A copy runs marker, h, h, data, guard, marker: its first two layers are both thin and
+    its last two differ by M. Two independent measures of that: the guard ratios (|last
+    log ratio| − |first|) and the thickness levels (thicker of the last two layers − thicker
+    of the first two). ``thick``: log thickness of the layers between the markers; ``steps``:
+    the log ratios between them. Guard layers misread together by a marker's blur flip the
+    first measure; the second compares whole layers, both next to a marker alike.
+    """
+    guard = abs(steps[-1]) - abs(steps[0])
+    ends = (thick[0], thick[1], thick[-2], thick[-1])
+    if not all(math.isfinite(v) for v in ends):
+        return guard
+    return guard + max(ends[2:]) - max(ends[:2])
+
+
+def make_path(graph: Graph, crossings: tuple[int, ...], bits: str, values, start: int) -> Path:
+    """A :class:`Path` for one string of a walk, its reading direction from
+    :func:`direction_evidence` on the layers between its markers."""
+    thick, _ = layer_profile(graph, crossings)
+    evidence = direction_evidence(thick[:-1].tolist(), values)
+    forward = (bits[:1] == "0") if evidence == 0 else evidence > 0
+    return Path(crossings, bits, start, values, int(graph.x[start]), forward)
 
 
 def start_crossings(graph: Graph, rule: "StepRule") -> list[tuple[int, int]]:
@@ -391,7 +428,7 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
                 if crossings in seen:
                     continue
                 seen.add(crossings)
-                path = Path(crossings, bits, taken[0], values, int(graph.x[taken[0]]))
+                path = make_path(graph, crossings, bits, values, taken[0])
                 data = path.data_bits
                 if data is None or not accept(len(data)):
                     continue
@@ -417,7 +454,7 @@ def strings_of_length(graph: Graph, walks: list[tuple[int, ...]], rule: StepRule
             if crossings in seen:
                 continue
             seen.add(crossings)
-            path = Path(crossings, bits, taken[0], values, int(graph.x[taken[0]]))
+            path = make_path(graph, crossings, bits, values, taken[0])
             if path.data_bits is not None and len(path.data_bits) == data_bits:
                 out.append(path)
     return out
