@@ -25,15 +25,16 @@ def truth_of(path: Path) -> int:
     return int(path.stem.split("_")[0])
 
 
-def run_set(files: list[Path], hint: bool, verbose: bool) -> dict:
+def run_set(files: list[Path], hint: bool, verbose: bool, reader: str = "graph") -> dict:
     import numpy as np
 
-    from layercode.decode import decode_file
+    from layercode.decode import read_photo
+    from layercode.decode.readers import read_tag
 
     correct = misread = refused = candidate = 0
     seconds = []
     for f in files:
-        result = decode_file(f, bits=24 if hint else None, check="none")
+        result = read_tag(read_photo(f), reader, bits=24 if hint else None, check="none")
         seconds.append(result.seconds)
         expected = truth_of(f)
         candidate += bool(result.bits) and result.bits == format(expected, "024b")
@@ -62,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--step", type=int, default=1, help="every STEP-th JPEG (by name)")
     parser.add_argument("--data", type=Path, default=DATA, help="the paper data folder")
     parser.add_argument("--no-hint", action="store_true", help="do not tell the decoder the length (24 bits)")
+    parser.add_argument("--reader", choices=("graph", "both"), default="graph",
+                        help="both: also the profile scan where the graph decoder abstains")
     parser.add_argument("--json", action="store_true", help="print one JSON object per set")
     parser.add_argument("-v", "--verbose", action="store_true", help="one line per image")
     args = parser.parse_args(argv)
@@ -76,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         folder, pattern = SETS[name]
         files = sorted((args.data / folder).glob(pattern))[:: max(1, args.step) if name == "jpeg" else 1][: args.limit]
-        stats = run_set(files, not args.no_hint, args.verbose)
+        stats = run_set(files, not args.no_hint, args.verbose, args.reader)
         for k in total:
             total[k] += stats[k]
         if args.json:

@@ -106,7 +106,7 @@ def build_job(mesh, plan, output, layer_um: int = 50, *, stock_firmware: bool = 
     trays = schedule.trays_from_plan(plan, layer_um, count)
     settings = print_settings(layer_um, job_name, stock_firmware, exposure)
     estimate = schedule.estimate_swaps(trays, layer_um, settings)
-    centre = raster.placement_offset(bounds[:, :2], mirror)
+    centre = raster.placement_offset(bounds[:, :2])
     now = time.time()
 
     def layer_png(i: int) -> bytes:

@@ -22,8 +22,8 @@ def to_manifold(mesh):
     return solid
 
 
-def placement_offset(bounds_xy: np.ndarray, mirror: bool) -> tuple[float, float]:
-    """Pixel offset that centres a part's XY bounds (mm) in the image."""
+def placement_offset(bounds_xy: np.ndarray) -> tuple[float, float]:
+    """The XY point (mm) of a part's bounds that goes to the image centre."""
     centre = (bounds_xy[0] + bounds_xy[1]) / 2
     return float(centre[0]), float(centre[1])
 
