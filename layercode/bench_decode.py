@@ -25,7 +25,7 @@ def truth_of(path: Path) -> int:
     return int(path.stem.split("_")[0])
 
 
-def run_set(files: list[Path], hint: bool, verbose: bool, reader: str = "graph") -> dict:
+def run_set(files: list[Path], hint: bool, verbose: bool, reader: str = "both") -> dict:
     import numpy as np
 
     from layercode.decode import read_photo
@@ -63,8 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--step", type=int, default=1, help="every STEP-th JPEG (by name)")
     parser.add_argument("--data", type=Path, default=DATA, help="the paper data folder")
     parser.add_argument("--no-hint", action="store_true", help="do not tell the decoder the length (24 bits)")
-    parser.add_argument("--reader", choices=("graph", "both"), default="graph",
-                        help="both: also the profile scan where the graph decoder abstains")
+    parser.add_argument("--reader", choices=("both", "scan", "graph"), default="both",
+                        help="both (default): the profile reader, then the graph decoder where it abstains")
     parser.add_argument("--json", action="store_true", help="print one JSON object per set")
     parser.add_argument("-v", "--verbose", action="store_true", help="one line per image")
     args = parser.parse_args(argv)

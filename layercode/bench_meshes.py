@@ -38,11 +38,13 @@ def views(count: int, rng: random.Random) -> list[tuple[float, float]]:
     return out
 
 
-def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, verbose: bool = False):
+def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, verbose: bool = False,
+        reader: str = "both"):
     import trimesh
 
     from layercode.benchstats import Tally
-    from layercode.decode import decode_image
+    from layercode.decode import photo_from_array
+    from layercode.decode.readers import read_tag
     from layercode.errors import LayerCodeError
     from layercode.mesh import extent_along, longest_axis
     from layercode.payload import PayloadFormat
@@ -65,7 +67,7 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
             continue
         for view in views(per_mesh, rng):
             rgba = render_plan(mesh, plan, view=view, size=size)
-            result = decode_image(rgba[..., :3], rgba[..., 3])
+            result = read_tag(photo_from_array(rgba[..., :3], rgba[..., 3]), reader)
             tally.add(result.found, result.id == code, result.seconds)
             if verbose:
                 print(f"  {path.name} view {view[0]:.0f},{view[1]:.0f}: "
@@ -78,12 +80,13 @@ def main(argv=None) -> int:
     parser.add_argument("--limit", type=int, default=40, help="meshes (default 40)")
     parser.add_argument("--views", type=int, default=2, help="views per mesh (default 2)")
     parser.add_argument("--size", type=int, default=2048, help="photo size (default 2048, as the paper)")
+    parser.add_argument("--reader", choices=("both", "scan", "graph"), default="both")
     parser.add_argument("--verbose", action="store_true")
     args = parser.parse_args(argv)
     if not DATA.is_dir():
         print(f"meshes: skipped, shared data absent ({DATA})")
         return 0
-    tally, skipped = run(args.limit, args.views, args.size, verbose=args.verbose)
+    tally, skipped = run(args.limit, args.views, args.size, verbose=args.verbose, reader=args.reader)
     print(tally.line() + (f" ({skipped} meshes too small for the tag)" if skipped else ""))
     return 0
 

@@ -142,20 +142,35 @@ def test_never_misreads_the_successful_renders():
         assert res is None or res.id == int(f.stem.split("_")[0]), f.name
 
 
-def test_read_tag_falls_back_to_the_scan_only_when_asked(monkeypatch):
+def test_read_tag_asks_the_graph_decoder_only_where_the_scan_abstains(monkeypatch):
     import layercode.decode.readers as readers
     from layercode.decode.io import photo_from_array
     from layercode.decode.result import DecodeResult
 
     rgb, alpha = stripes(codec.encode_units(BITS), angle_deg=35.0)
     photo = photo_from_array(rgb, alpha)
+    calls = []
     refused = DecodeResult(found=False, reason="graph refused (forced by the test)", seconds=0.01)
-    monkeypatch.setattr(readers, "decode_image", lambda photo, **kw: refused)
+
+    def fake_graph(photo, **kw):
+        calls.append(kw)
+        return refused
+
+    monkeypatch.setattr(readers, "decode_image", fake_graph)
     assert readers.read_tag(photo, "graph", bits=8, check="crc8") is refused
-    both = readers.read_tag(photo, "both", bits=8, check="crc8")
+    assert len(calls) == 1
+    both = readers.read_tag(photo, "both", bits=8, check="crc8", keep_detail=True)
     assert both.found and both.id == ID and both.check == "ok"
-    assert both.stages["reader"] == "scan" and both.stages["graph_reason"] == refused.reason
-    assert both.seconds > refused.seconds
+    assert both.stages["reader"] == "scan" and len(calls) == 1  # the graph decoder was not asked
+    lines = both.detail["profile_lines"]
+    assert lines and all(line.shape[1] == 2 for line in lines)
+    assert all((line >= 0).all() and (line < 380).all() for line in lines)  # photo pixels
+    scan_only = readers.read_tag(photo, "scan", bits=8, check="crc8")
+    assert scan_only.found and scan_only.id == ID and len(calls) == 1
+    # a scan refusal (wrong check width) hands over to the graph decoder
+    handed = readers.read_tag(photo, "both", bits=12, check="crc8")
+    assert not handed.found and len(calls) == 2 and handed.reason == refused.reason
+    assert handed.stages["scan"]["reason"]
 
 
 def test_read_tag_keeps_the_refusal_when_the_scan_refuses_too():

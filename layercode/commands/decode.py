@@ -30,9 +30,9 @@ def register(sub) -> None:
     p.add_argument("--overlay", metavar="OUT.png",
                    help="write a picture of the regions, paths and bits (one image only, or use {stem} "
                         "in the name, e.g. out/{stem}_overlay.png)")
-    p.add_argument("--reader", choices=("graph", "both"), default="graph",
-                   help="graph: the region-graph decoder (default); both: also the profile scan where the "
-                        "graph decoder finds nothing")
+    p.add_argument("--reader", choices=("both", "scan", "graph"), default="both",
+                   help="both (default): the profile reader, then the region-graph decoder where it finds "
+                        "nothing; scan: the profile reader only; graph: the region-graph decoder only")
     p.set_defaults(func=run)
 
 

@@ -55,7 +55,8 @@ def run(args) -> int:
 
     from layercode.atomic import write_bytes
     from layercode.errors import LayerCodeError
-    from layercode.decode import decode_image
+    from layercode.decode import photo_from_array
+    from layercode.decode.readers import read_tag
     from layercode.decode.overlay import draw_overlay
     from layercode.mesh import extent_along, orient_for_print
     from layercode.payload import PayloadFormat
@@ -88,7 +89,7 @@ def run(args) -> int:
     print(f"2. photo: {args.size}x{args.size} render from azimuth {azimuth:g}°, elevation {elevation:g}° "
           f"in {render_s:.1f} s -> {out / 'photo.png'}")
 
-    result = decode_image(rgba[..., :3], rgba[..., 3], keep_detail=True)
+    result = read_tag(photo_from_array(rgba[..., :3], rgba[..., 3]), keep_detail=True)
     overlay = draw_overlay(rgba[..., :3], result)
     _, png = cv2.imencode(".png", cv2.cvtColor(overlay, cv2.COLOR_RGB2BGR))
     write_bytes(out / "overlay.png", png.tobytes())
@@ -97,5 +98,6 @@ def run(args) -> int:
         return 1
     verdict = "correct" if result.id == args.id else f"WRONG (expected {args.id})"
     print(f"3. decode: ID {result.id} ({verdict}), check {result.check}, confidence {result.confidence:.2f}, "
-          f"{result.paths} paths, {result.seconds * 1000:.0f} ms -> {out / 'overlay.png'}")
+          f"{result.paths} paths ({result.stages.get('reader', 'graph')} reader), {result.seconds * 1000:.0f} ms "
+          f"-> {out / 'overlay.png'}")
     return 0 if result.id == args.id else 1

@@ -12,8 +12,10 @@ def draw_overlay(rgb: np.ndarray, result: DecodeResult, max_paths: int = 12) -> 
     """RGB uint8 image: ``rgb`` with the regions tinted (one colour each), the boundary pieces
     of up to ``max_paths`` voting paths drawn as a polyline, and the verdict written on top.
 
-    Needs a result from ``decode_image(..., keep_detail=True)``; without detail only the
-    verdict is written.
+    Needs a result from ``decode_image(..., keep_detail=True)``; a result of the profile
+    reader instead carries ``detail["profile_lines"]`` (photo-px polylines between the two
+    markers of strings that read the voted bits), drawn the same way. Without detail only
+    the verdict is written.
     """
     out = np.ascontiguousarray(rgb[..., :3]).copy()
     detail = result.detail or {}
@@ -46,6 +48,15 @@ def draw_overlay(rgb: np.ndarray, result: DecodeResult, max_paths: int = 12) -> 
             cv2.polylines(out, [pts], False, colour, thick, cv2.LINE_AA)
             for k, p in enumerate(pts[:, 0]):
                 cv2.circle(out, tuple(int(v) for v in p), thick + 1, (255, 0, 0) if k in (0, len(pts) - 1) else colour, -1)
+    lines = detail.get("profile_lines") or []
+    thick = max(2, out.shape[1] // 700)
+    for i, line in enumerate(lines[:max_paths]):
+        pts = np.asarray(line, np.float32).round().astype(np.int32).reshape(-1, 1, 2)
+        colour = (255, 255, 0) if i == 0 else (0, 255, 255)
+        cv2.polylines(out, [pts], False, (0, 0, 0), thick + 2, cv2.LINE_AA)
+        cv2.polylines(out, [pts], False, colour, thick, cv2.LINE_AA)
+        for p in (pts[0, 0], pts[-1, 0]):  # the two markers
+            cv2.circle(out, (int(p[0]), int(p[1])), thick + 2, (255, 0, 0), -1)
     if result.found:
         text = f"id {result.id}  bits {result.bits}  check {result.check}  conf {result.confidence:.2f}"
     else:

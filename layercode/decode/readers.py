@@ -1,4 +1,9 @@
-"""Choosing a reader: the graph decoder alone, or with the profile scan where it abstains."""
+"""Choosing a reader: the profile reader, the graph decoder, or both (the default).
+
+``both`` asks the profile reader (:mod:`layercode.decode.scan`) first — on the authors' JPEGs
+it reads about four times as many images as the graph decoder — and the graph decoder
+(:func:`layercode.decode.decode_image`) only where the profile reader abstains.
+"""
 
 from __future__ import annotations
 
@@ -8,29 +13,51 @@ from layercode.decode import decode_image
 from layercode.decode.io import Photo
 from layercode.decode.result import DecodeResult
 
-READERS = ("graph", "both")
+READERS = ("both", "scan", "graph")
+DEFAULT_READER = "both"
 
 
-def read_tag(photo: Photo, reader: str = "graph", **options) -> DecodeResult:
-    """Decode ``photo`` with the graph decoder; with ``reader="both"`` ask the profile scan
-    (:mod:`layercode.decode.scan`) when the graph decoder abstains. ``options`` as for
-    :func:`decode_image` (``keep_detail`` goes to the graph decoder only)."""
-    if reader not in READERS:
-        raise ValueError(f"unknown reader {reader!r}")
-    result = decode_image(photo, **options)
-    if result.found or reader == "graph":
-        return result
+def _scan(photo: Photo, options: dict) -> tuple[object, dict]:
     from layercode.decode.scan import scan_decode
 
     scan_options = {k: v for k, v in options.items() if k in ("bits", "check", "ecc_symbols", "M", "N")}
+    stages: dict = {}
+    return scan_decode(photo, stages=stages, **scan_options), stages
+
+
+def _from_scan(scanned, stages: dict, seconds: float, extra: dict, keep_detail: bool) -> DecodeResult:
+    return DecodeResult(True, bits=scanned.bits, id=scanned.id, check=scanned.check,
+                        confidence=scanned.confidence, paths=scanned.profiles, seconds=seconds,
+                        stages={**extra, "scan": {k: v for k, v in stages.items() if k != "seconds"},
+                                "reader": "scan"},
+                        detail={"profile_lines": scanned.lines} if keep_detail else None)
+
+
+def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeResult:
+    """Read a tag from ``photo`` with ``reader``: "scan" (the profile reader), "graph" (the
+    region-graph decoder) or "both" (the profile reader, then the graph decoder where it
+    abstains). ``options`` as for :func:`decode_image` (``keep_detail`` also keeps the
+    profile reader's lines for the overlay). A refusal carries the reasons of every reader
+    asked (``reason`` of the last, ``stages["scan"]["reason"]`` of the profile reader).
+    """
+    if reader not in READERS:
+        raise ValueError(f"unknown reader {reader!r}")
+    keep = bool(options.get("keep_detail"))
     scan_stages: dict = {}
-    scanned = scan_decode(photo, stages=scan_stages, **scan_options)
-    seconds = result.seconds + scan_stages.get("seconds", 0.0)
+    seconds = 0.0
+    if reader in ("scan", "both"):
+        scanned, scan_stages = _scan(photo, options)
+        seconds = scan_stages.get("seconds", 0.0)
+        if scanned is not None:
+            return _from_scan(scanned, scan_stages, seconds, {}, keep)
+        if reader == "scan":
+            return DecodeResult(False, reason=scan_stages.get("reason", "no tag found"), seconds=seconds,
+                                stages={"scan": scan_stages, "reader": "scan"})
+    result = decode_image(photo, **options)
+    if reader == "graph":
+        return result
     stages = {**result.stages, "scan": {k: v for k, v in scan_stages.items() if k != "seconds"}}
-    if scanned is None:
-        return replace(result, seconds=seconds, stages=stages)
-    stages["reader"] = "scan"
-    stages["graph_reason"] = result.reason
-    return replace(result, found=True, bits=scanned.bits, id=scanned.id, check=scanned.check,
-                   confidence=scanned.confidence, paths=scanned.profiles, seconds=seconds, reason="",
-                   stages=stages, detail=None)
+    if result.found:
+        stages["reader"] = "graph"
+        stages["scan_reason"] = scan_stages.get("reason", "")
+    return replace(result, seconds=result.seconds + seconds, stages=stages)

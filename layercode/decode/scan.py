@@ -1,12 +1,22 @@
-"""A second way to read a tag: 1-D profiles traced across the stripes (no region graph).
+"""The profile reader: 1-D profiles traced across the stripes (no region graph).
 
-The coding layers are locally parallel stripes. From the black/white labels the local stripe
-normal is estimated (structure tensor); from seeds spread over the object, streamlines are
-traced along the normal in both directions (all seeds at once), sampling the smoothed label.
-Each profile becomes a sequence of run lengths (sub-pixel boundaries at the 0.5 crossings);
-neighbouring log ratios give the bits, thick runs the markers. Strings of the same length
-vote bitwise, one vote per *site* (the cell of the string's start marker), so seeds on the
-same streamline do not count twice. :func:`scan_decode` abstains unless many sites agree.
+The coding layers are locally parallel stripes. The photo's object pixels are split into the
+two colours by 2-means on their *gamma-encoded* RGB (JPEG compression and chroma subsampling
+mix colours in that space, so the half-way value between the clusters falls on the layer
+edge; in linear light thin layers of the lighter colour came out up to twice too wide), and
+each pixel gets its position on the axis between the two cluster centres (0 black, 1 white).
+The local stripe normal comes from the structure tensor; from seeds spread over the object,
+streamlines are traced along the normal in both directions (all seeds at once), sampling that
+value. Each profile becomes a sequence of run lengths (sub-pixel boundaries at the 0.5
+crossings). Between two markers (runs thicker than √(M·N) × the local thin level) every run is
+classified thin (h) or thick (M·h) by a two-level fit with a linear trend (the projected layer
+width drifts across a curved surface); the bits are the level changes. Classifying levels
+rather than thresholding each neighbour ratio matters at 2–4 px layers: blur shrinks a thin
+layer between two thin layers of the other colour and widens its neighbours, which flips
+two ratio bits but leaves every layer on its side of the level threshold.
+Strings of the same length vote bitwise, one vote per *site* (the cell of the string's start
+marker), so seeds on the same streamline do not count twice. :func:`scan_decode` abstains
+unless several sites agree exactly and every bit's levels stand clear of the threshold.
 
 Units: ``_px`` at the working scale (stripes about ``target_width_px`` wide) unless noted.
 """
@@ -23,11 +33,11 @@ import numpy as np
 from layercode import codec
 from layercode.decode import segment
 from layercode.decode.io import Photo, photo_from_array
-from layercode.decode.regions import layer_width
 from layercode.payload import PayloadFormat, decode_payload, formats_for_length, total_bits
 
-__all__ = ["ScanSettings", "ScanResult", "scan_decode", "stripe_value", "normal_field", "seed_points",
-           "trace_profiles", "run_lengths", "fit_log_m", "strings_in_runs", "vote"]
+__all__ = ["ScanSettings", "ScanResult", "Colours", "fit_colours", "stripe_width", "scan_decode", "stripe_value",
+           "normal_field", "seed_points", "trace_profiles", "run_lengths", "fit_log_m", "two_levels",
+           "strings_in_runs", "vote"]
 
 
 @dataclass(frozen=True)
@@ -35,25 +45,24 @@ class ScanSettings:
     """Tunable constants (``_px`` at the working scale)."""
 
     probe_side_px: int = 512        # long side of the first look (colours, stripe width, box)
-    target_width_px: float = 10.0  # mean stripe width wanted at the working scale
-    max_upscale: float = 3.0
-    min_stripe_px: float = 1.5     # narrower stripes at full resolution: refuse
-    min_separation: float = 0.8    # colour clusters closer than this (pooled σ): refuse
-    seeds: int = 600               # seeds on a grid over the object
-    step_px: float = 0.75          # streamline step
+    target_width_px: float = 8.0   # median stripe width wanted at the working scale
+    max_upscale: float = 4.0
+    min_stripe_px: float = 1.2     # narrower stripes at full resolution: refuse
+    min_separation: float = 2.0    # colour clusters closer than this (pooled σ): refuse
+    seeds: int = 800               # seeds on a grid over the object
+    step_px: float = 0.5           # streamline step
     turn_cos: float = 0.8          # stop where the normal turns by more than acos(turn_cos)
     min_run_px: float = 1.0        # runs shorter than this are speckle, merged into the neighbours
-    use_score: bool = False        # sample the colour score (True) or the median-filtered labels
-    margin: float = 0.1            # every |log ratio| at least this × log M/2 away from log M/2
+    level_windows: tuple = (2.0, 5.0)  # the cut follows the local mid-level over ± this many widths (0: fixed 0.5);
+                                   # the strings found with each window vote together
+    trend_order: int = 1           # polynomial drift of the layer width along one string
     loose: float = 0.25            # with a length hint: marker pairs stand out by cut − this × log M
-    alternate: bool = True         # require the thick/thin layers to alternate
-    max_ratio: float = 1.6         # … and below this × log M (else a boundary was missed)
     local_runs: int = 4            # the thin-layer level is taken within ± this many runs
     cell_widths: float = 3.0       # sites: start markers in one square of this many widths
-    min_sites: int = 8             # sites that voted for the length
-    min_exact: int = 4             # sites whose string equals the vote exactly
-    min_agreement: float = 0.7     # weighted majority of every bit
-    min_margin: float = 0.3        # every bit's median |log ratio| this × log M/2 off the threshold (raw)
+    min_sites: int = 3             # sites that voted for the length
+    min_exact: int = 3             # sites whose string equals the vote exactly
+    min_agreement: float = 0.6     # weighted majority of every bit
+    min_margin: float = 0.3        # every bit's median level margin (raw payloads)
     min_share: float = 0.34        # share of all voting sites on the chosen length (hint given)
     open_share: float = 0.5        # the same without a hint
     open_raw_min_bits: int = 8     # shortest raw payload accepted without a length hint
@@ -66,7 +75,8 @@ class ScanResult:
     ``bits``: framed payload bits in printed order; ``id``: the ID (MSB first, None if the
     check failed — never returned); ``check``: "ok" or "none"; ``confidence`` in [0, 1];
     ``profiles``: sites (independent start-marker cells) that voted; ``exact``: sites that
-    read exactly these bits; ``lengths``: data length → sites; ``M``: the ratio used.
+    read exactly these bits; ``lengths``: data length → sites; ``M``: the ratio used;
+    ``lines``: where some of the exact strings were read (for the overlay).
     """
 
     bits: str
@@ -79,6 +89,7 @@ class ScanResult:
     M: float = 0.0
     seconds: float = 0.0
     stages: dict = field(default_factory=dict)
+    lines: list = field(default_factory=list)  # photo-px polylines (n×2 x, y) of exact strings, ≤ 1 per site
 
 
 def _resize(array: np.ndarray, scale: float) -> np.ndarray:
@@ -89,32 +100,79 @@ def _resize(array: np.ndarray, scale: float) -> np.ndarray:
     return cv2.resize(array, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
 
 
-def _labels(rgb, alpha, grey, width_px, model=None, background=None):
-    """(mask, labels, model, background) at one scale with the public segment stages."""
+@dataclass(frozen=True)
+class Colours:
+    """The two colour clusters: centres (2×3, gamma-encoded RGB 0–1, darker first) and the
+    separation of their projections (distance of the means in pooled standard deviations)."""
+
+    centres: np.ndarray
+    separation: float
+
+    def value(self, rgb: np.ndarray) -> np.ndarray:
+        """Each pixel's position on the axis from the darker centre (0) to the lighter (1)
+        (float32 H×W, not clipped)."""
+        c0, c1 = self.centres.astype(np.float32)
+        axis = (c1 - c0) / np.float32(np.dot(c1 - c0, c1 - c0) * 255.0)
+        h, w = rgb.shape[:2]
+        flat = cv2.transform(np.ascontiguousarray(rgb, dtype=np.float32), axis[None, :]).reshape(h, w)
+        return flat - np.float32(np.dot(axis, c0) * 255.0)
+
+
+def fit_colours(rgb: np.ndarray, mask: np.ndarray, max_samples: int = 20000) -> Colours | None:
+    """2-means on the gamma-encoded RGB of the ``mask`` pixels; None with too few pixels or
+    a cluster under 3 % of them."""
+    n = int(mask.sum())
+    if n < 50:
+        return None
+    px = rgb[mask][:: max(1, n // max_samples)].astype(np.float32) / np.float32(255)
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 1e-4)
+    cv2.setRNGSeed(0)
+    _, label, centres = cv2.kmeans(px, 2, None, criteria, 2, cv2.KMEANS_PP_CENTERS)
+    label = label.ravel()
+    if min(np.mean(label == 0), np.mean(label == 1)) < 0.03:
+        return None
+    if centres[0].sum() > centres[1].sum():
+        centres, label = centres[::-1], 1 - label
+    c0, c1 = centres
+    t = (px - c0) @ (c1 - c0) / max(float(np.dot(c1 - c0, c1 - c0)), 1e-9)
+    pooled = math.sqrt(0.5 * (np.var(t[label == 0]) + np.var(t[label == 1])))
+    return Colours(centres=centres.astype(np.float64), separation=1.0 / max(pooled, 1e-6))
+
+
+def stripe_width(labels: np.ndarray) -> float:
+    """Median length (px) of the runs of one colour along rows and columns that are bounded
+    by the other colour on both sides (``labels``: 0 unused, 1, 2); NaN with fewer than 20.
+    Counting runs, not pixels, keeps stripe-less faces from inflating the width."""
+    runs = []
+    for grid in (labels, labels.T):
+        flat = np.concatenate([grid, np.zeros((grid.shape[0], 1), grid.dtype)], 1).ravel()
+        change = np.nonzero(flat[1:] != flat[:-1])[0] + 1  # first index of every new run
+        starts = np.concatenate([[0], change])
+        lengths = np.diff(np.concatenate([starts, [len(flat)]]))
+        value = flat[starts]
+        before = np.concatenate([[0], value[:-1]])
+        after = np.concatenate([value[1:], [0]])
+        ok = (value > 0) & (before > 0) & (after > 0) & (before != value) & (after != value)
+        runs.append(lengths[ok])
+    runs = np.concatenate(runs)
+    return float(np.median(runs)) if len(runs) >= 20 else float("nan")
+
+
+def _object(rgb: np.ndarray, alpha, grey: bool, background=None):
     if alpha is None and background is None:
         background = segment.estimate_background(rgb)
     mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background)
     light = segment.lightness(rgb)
-    mask = segment.reject_highlights_shadows(light, mask, rgb=None if grey else rgb)
-    feats = segment.colour_features(rgb, light, grey, 4 * width_px, mask)
-    if model is None:
-        if mask.sum() < 50:
-            return mask, None, None, background, None
-        model = segment.fit_colour_model(feats[mask], light[mask])
-        if model is None:
-            return mask, None, None, background, None
-    score = segment.colour_score(feats, model)
-    labels = segment.label_colours(feats, model, mask, smooth=3, score=score)
-    return mask, labels, model, background, score
+    return segment.reject_highlights_shadows(light, mask, rgb=None if grey else rgb), background
 
 
 def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     """The working-scale picture of the stripes, or a reason string.
 
-    Returns (value, mask, width, scale, stages): ``value`` float32 H×W in [0, 1] (1 = white,
-    the label lightly blurred so that boundaries fall at the 0.5 crossings), ``mask`` bool
-    (the object minus highlights and shadows), ``width`` the mean stripe width (px) at the
-    working scale, ``scale`` working px per photo px.
+    Returns (value, mask, width, scale, stages): ``value`` float32 H×W (0 black, 1 white,
+    boundaries at the 0.5 crossings), ``mask`` bool (the object minus highlights and
+    shadows), ``width`` the median stripe width (px) at the working scale, ``scale``
+    working px per photo px.
     """
     stages: dict = {}
     h0, w0 = photo.rgb.shape[:2]
@@ -122,13 +180,16 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     probe = min(1.0, settings.probe_side_px / max(h0, w0))
     small = _resize(image, probe)
     alpha = None if photo.alpha is None else small[..., 3].astype(np.float32) / 255
-    mask, labels, model, background, _ = _labels(np.ascontiguousarray(small[..., :3]), alpha, photo.grey, 8.0)
-    if labels is None:
-        return "no object in the photo"
-    stages["colour_separation"] = round(model.d, 2)
-    if model.d < settings.min_separation:
+    rgb = np.ascontiguousarray(small[..., :3])
+    mask, background = _object(rgb, alpha, photo.grey)
+    colours = fit_colours(rgb, mask)
+    if colours is None:
+        return "no object in the photo" if mask.sum() < 50 else "the object does not show two colours"
+    stages["colour_separation"] = round(colours.separation, 2)
+    if colours.separation < settings.min_separation:
         return "the object does not show two distinct colours"
-    width = layer_width(labels)
+    labels = np.where(mask, np.where(colours.value(rgb) > 0.5, segment.WHITE, segment.BLACK), 0).astype(np.uint8)
+    width = stripe_width(labels)
     if not math.isfinite(width):
         return "no stripes on the object"
     width_full = width / probe
@@ -142,16 +203,10 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     scale = min(settings.max_upscale, settings.target_width_px / width_full)
     crop = _resize(image[y0:y1, x0:x1], scale)
     alpha = None if photo.alpha is None else crop[..., 3].astype(np.float32) / 255
-    mask, labels, _, _, score = _labels(np.ascontiguousarray(crop[..., :3]), alpha, photo.grey,
-                                 settings.target_width_px, model, background)
-    width = layer_width(labels)
-    if not math.isfinite(width):
-        return "no stripes at the working scale"
-    if settings.use_score:  # the discriminant's means sit at ±d²/2: map them to 0 and 1
-        value = np.clip(0.5 + score / np.float32(max(model.d, 1e-3) ** 2), 0, 1)
-        value = cv2.GaussianBlur(value, (0, 0), 0.7)
-    else:
-        value = cv2.GaussianBlur((labels == segment.WHITE).astype(np.float32), (0, 0), 0.7)
+    rgb = np.ascontiguousarray(crop[..., :3])
+    mask, _ = _object(rgb, alpha, photo.grey, background)
+    value = colours.value(rgb)
+    width = width_full * scale
     stages.update(scale=round(scale, 3), box=[x0, y0, x1, y1], width=round(width, 2))
     return value, mask, width, scale, stages
 
@@ -160,7 +215,7 @@ def normal_field(value: np.ndarray, mask: np.ndarray, width: float):
     """Stripe normals (nx, ny) and coherence (0–1), float32 H×W, from the structure tensor
     of ``value`` (gradient scale ``width``/3 px, averaging scale 1.5 ``width`` px). The sign
     of a normal is arbitrary."""
-    f = np.where(mask, value - 0.5, 0).astype(np.float32)
+    f = np.where(mask, np.clip(value, 0, 1) - 0.5, 0).astype(np.float32)
     f = cv2.GaussianBlur(f, (0, 0), max(0.8, width / 3))
     gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3)
@@ -244,6 +299,19 @@ def trace_profiles(value, mask, nx, ny, coherence, seeds, step_px: float = 0.75,
     return profiles, points
 
 
+def level_profile(profile: np.ndarray, window: int) -> np.ndarray:
+    """``profile`` shifted so that its local midpoint is 0.5: the midpoint of the running
+    maximum and minimum over ± ``window`` samples (shading darkens both colours alike, so a
+    fixed 0.5 cut would merge layers in shadow; the window must span a marker)."""
+    if window < 1 or len(profile) < 3:
+        return profile
+    p = np.ascontiguousarray(profile, np.float32)[None]
+    kernel = np.ones((1, 2 * window + 1), np.uint8)
+    hi = cv2.dilate(p, kernel, borderType=cv2.BORDER_REPLICATE)[0]
+    lo = cv2.erode(p, kernel, borderType=cv2.BORDER_REPLICATE)[0]
+    return profile - (hi + lo) / 2 + np.float32(0.5)
+
+
 def run_lengths(profile: np.ndarray, step_px: float = 0.75, min_run_px: float = 1.0):
     """Complete runs of one profile: (lengths px, centre sample index), speckle merged.
 
@@ -305,32 +373,62 @@ def fit_log_m(abs_ratios: np.ndarray, log_n: float, iterations: int = 40) -> flo
     return None if best is None else best[1]
 
 
-def strings_in_runs(lengths: np.ndarray, log_m: float, log_n: float, margin: float = 0.1,
-                    max_ratio: float = 1.6, local_runs: int = 4, alternate: bool = True,
-                    data_bits: int | None = None, loose: float = 0.25):
-    """The data bit strings (printed order) between consecutive markers of one profile.
+def two_levels(y: np.ndarray, order: int = 1, iterations: int = 8):
+    """Split log widths ``y`` into thin (0) and thick (1) layers on a polynomial trend.
 
-    Returns [(data bits, index of the first marker run, |log ratio| of every data bit)].
-    A marker is a run thicker than √(M·N) × the local thin-layer level (25th percentile of
-    the runs within ± ``local_runs``). With ``data_bits`` (a length hint) the markers are
-    instead matched in pairs exactly ``data_bits`` + 4 runs apart, both ends at least
-    ``cut − loose·log M`` above the level and no marker between them. A string is dropped
-    when a ratio is ambiguous (``margin``) or too large (``max_ratio``), when its thick and
-    thin layers do not alternate, when the first switch after the two thin start layers is
-    not upwards, or when its guards are wrong.
+    Fits y ≈ trend(i) + c·z (least squares, z ∈ {0, 1}, alternating with the
+    reclassification z = y − trend > c/2). Returns (z, margin, c): ``margin`` per layer is
+    |y − trend − c/2| / (c/2) (0 on the threshold, 1 on a level); None when one level is
+    empty or c ≤ 0.05.
+    """
+    n = len(y)
+    t = np.linspace(-1.0, 1.0, n)
+    basis = np.stack([t ** k for k in range(order + 1)], 1)
+    z = (y > np.median(y)).astype(np.float64)
+    for _ in range(iterations):
+        if z.all() or not z.any():
+            return None
+        coef, *_ = np.linalg.lstsq(np.concatenate([basis, z[:, None]], 1), y, rcond=None)
+        c = float(coef[-1])
+        if c <= 0.05:
+            return None
+        trend = basis @ coef[:-1]
+        new = (y - trend > c / 2).astype(np.float64)
+        if (new == z).all():
+            break
+        z = new
+    if z.all() or not z.any():
+        return None
+    return z.astype(np.int8), np.abs(y - trend - c / 2) / (c / 2), c
+
+
+def strings_in_runs(lengths: np.ndarray, log_m: float, log_n: float, data_bits: int | None = None,
+                    local_runs: int = 4, loose: float = 0.25, order: int = 1):
+    """The data bit strings (printed order) between markers of one profile.
+
+    Returns [(data bits, index of the first marker run, margin of every data bit)]. A marker
+    is a run thicker than √(M·N) × the local thin-layer level (25th percentile of the runs
+    within ± ``local_runs``); without a hint every two consecutive markers bound a string.
+    With ``data_bits`` (the framed length) the markers are matched in pairs exactly
+    ``data_bits`` + 4 runs apart, both ends at least ``cut − loose·log M`` above the level and
+    no marker between them. The layers between are split into two levels
+    (:func:`two_levels`); a bit is 1 where the level changes, and its margin is the smaller
+    of its two layers' margins. A string is dropped when the level contrast is not near
+    log M, or when it does not start (in one of the two directions) with two thin layers and
+    the guard bits 0 … 1.
     """
     n = len(lengths)
     if n < 6:
         return []
-    logl = np.log(lengths)
+    logl = np.log(np.maximum(lengths, 1e-6))
     pad = np.pad(logl, local_runs, mode="reflect")
     windows = np.lib.stride_tricks.sliding_window_view(pad, 2 * local_runs + 1)
     level = np.partition(windows, local_runs // 2, axis=1)[:, local_runs // 2]  # 25th percentile
     cut = (log_m + log_n) / 2
     marker = logl - level >= cut
-    at = np.nonzero(marker)[0]
     if data_bits is None:
-        pairs = zip(at[:-1], at[1:])
+        at = np.nonzero(marker)[0]
+        pairs = list(zip(at[:-1], at[1:]))
     else:  # both ends may stand out less, but none between them may stand out at all
         near = np.nonzero(logl - level >= cut - loose * log_m)[0]
         gap = data_bits + 4
@@ -338,33 +436,35 @@ def strings_in_runs(lengths: np.ndarray, log_m: float, log_n: float, margin: flo
         strong = np.cumsum(marker)
         pairs = [(i, i + gap) for i in near if i + gap in ok and strong[i + gap - 1] == strong[i]]
     out = []
-    half = log_m / 2
     for i, j in pairs:
-        if j - i < 4:
+        if j - i < 6:
             continue
-        r = np.diff(logl[i + 1:j])
-        a = np.abs(r)
-        if np.any(np.abs(a - half) < margin * half) or np.any(a > max_ratio * log_m):
+        got = two_levels(logl[i + 1:j], order)
+        if got is None:
             continue
-        ones = r[a >= half]
-        if alternate and np.any(ones[1:] * ones[:-1] > 0):  # thickness switches h ↔ M·h: signs alternate
+        z, margin, contrast = got
+        if not 0.5 * log_m < contrast < 1.6 * log_m:
             continue
-        pair_bits = "".join("1" if v >= half else "0" for v in a)
+        pair_bits = "".join("1" if a != b else "0" for a, b in zip(z[:-1], z[1:]))
+        forwards = z[0] == 0 and z[1] == 0 and pair_bits[-1] == "1"
+        backwards = z[-1] == 0 and z[-2] == 0 and pair_bits[0] == "1"
+        if forwards == backwards:
+            continue
         data = codec.frame_from_pair_bits(pair_bits)
-        # from the two thin layers after the start marker the first switch is up (h → M·h)
-        if not data or not len(ones) or (ones[0] < 0 if pair_bits[0] == "0" else ones[-1] > 0):
+        if not data:
             continue
-        out.append((data, int(i), a[1:-1] if pair_bits[0] == "0" else a[::-1][1:-1]))
+        bit_margin = np.minimum(margin[:-1], margin[1:])
+        out.append((data, int(i), bit_margin[1:-1] if forwards else bit_margin[::-1][1:-1]))
     return out
 
 
-def vote(strings: list[tuple], log_m: float):
-    """Bitwise majority of equal-length strings ``(bits, site key, |log ratio| per bit)``,
-    each site weighted 1 in all.
+def vote(strings: list[tuple]):
+    """Bitwise majority of equal-length strings ``(bits, site key, margin per bit)``, each
+    site weighted 1 in all.
 
     Returns (bits, min agreement, sites, exact sites, min margin): the margin of a bit is
-    |median |log ratio| − log M/2| / (log M/2) over the strings — a bit read near the
-    threshold everywhere is a systematic error that agreement cannot reveal."""
+    the median of its level margins over the strings — a bit read near the level threshold
+    everywhere is a systematic error that agreement cannot reveal."""
     weight: dict = {}
     for _, key, _ in strings:
         weight[key] = weight.get(key, 0) + 1
@@ -379,8 +479,7 @@ def vote(strings: list[tuple], log_m: float):
     bits = "".join("1" if s > 0.5 else "0" for s in share)
     agreement = float(np.min(np.maximum(share, 1 - share)))
     exact = len({key for b, key, _ in strings if b == bits})
-    half = log_m / 2
-    margin = float(np.min(np.abs(np.median(np.stack([m for _, _, m in strings]), axis=0) - half)) / half)
+    margin = float(np.min(np.median(np.stack([m for _, _, m in strings]), axis=0)))
     return bits, agreement, len(weight), exact, margin
 
 
@@ -406,14 +505,18 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
     got = stripe_value(photo, settings)
     if isinstance(got, str):
         return refuse(got)
-    value, mask, width, _, st = got
+    value, mask, width, scale, st = got
     stages.update(st)
     nx, ny, coh = normal_field(value, mask, width)
     seeds = seed_points(mask, settings.seeds, border_px=1.0)
     if len(seeds) < settings.min_sites:
         return refuse("the object is too small")
     profiles, points = trace_profiles(value, mask, nx, ny, coh, seeds, settings.step_px, settings.turn_cos)
-    runs = [run_lengths(p, settings.step_px, settings.min_run_px) for p in profiles]
+    runs, run_points = [], []
+    for widths in settings.level_windows:
+        window = int(round(widths * width / settings.step_px))
+        runs += [run_lengths(level_profile(p, window), settings.step_px, settings.min_run_px) for p in profiles]
+        run_points += points
     stages["seeds"] = len(seeds)
     log_n = math.log(N)
     if M is None:
@@ -435,14 +538,17 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
     if bits is not None:
         want = total_bits(PayloadFormat(bits=bits, check=check, ecc_symbols=ecc_symbols))
     groups: dict[int, list] = {}
-    for (lengths, centres), pts in zip(runs, points):
-        for data, i, mags in strings_in_runs(lengths, log_m, log_n, settings.margin, settings.max_ratio,
-                                       settings.local_runs, settings.alternate,
-                                       want if bits is not None else None, settings.loose):
+    spans: dict[int, list] = {}
+    for (lengths, centres), pts in zip(runs, run_points):
+        for data, i, mags in strings_in_runs(lengths, log_m, log_n, want if bits is not None else None,
+                                             settings.local_runs, settings.loose, settings.trend_order):
             if bits is not None and len(data) != want:
                 continue
             x, y = pts[min(len(pts) - 1, int(round(centres[i])))]
-            groups.setdefault(len(data), []).append((data, (int(x // cell), int(y // cell)), mags))
+            key = (int(x // cell), int(y // cell))
+            groups.setdefault(len(data), []).append((data, key, mags))
+            j = min(len(pts) - 1, int(round(centres[min(len(centres) - 1, i + len(data) + 4)])))
+            spans.setdefault(len(data), []).append((data, key, int(round(centres[i])), j, pts))
     sites = {L: len({k for _, k, _ in g}) for L, g in groups.items()}
     stages["lengths"] = dict(sorted(sites.items(), key=lambda kv: -kv[1])[:5])
     if not groups:
@@ -454,7 +560,7 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
             else formats_for_length(length, check, ecc_symbols)
         if fmt is None:
             continue
-        voted, agreement, count, exact, margin = vote(groups[length], log_m)
+        voted, agreement, count, exact, margin = vote(groups[length])
         payload = decode_payload(voted, fmt)
         cand = (payload.check != "failed", count, length, fmt, voted, agreement, exact, payload, margin)
         if best is None or cand[:2] > best[:2]:
@@ -476,16 +582,22 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
     if agreement < settings.min_agreement:
         reasons.append(f"a bit is uncertain (agreement {agreement:.2f})")
     if margin < (settings.min_margin if fmt.is_raw else 0.0):
-        reasons.append(f"a bit's thickness ratio is too close to the threshold (margin {margin:.2f})")
+        reasons.append(f"a bit's layers are too close to the thin/thick threshold (margin {margin:.2f})")
     if share < (settings.open_share if bits is None else settings.min_share):
         reasons.append(f"profiles disagree on the length ({share:.0%} read {length} bits)")
     if open_raw and length < settings.open_raw_min_bits:
         reasons.append(f"{length} bits without a check is too short to trust")
     if reasons:
         return refuse("; ".join(reasons))
-    confidence = agreement * (1 - 0.5 ** exact) * min(1.0, 1.5 * share)
+    confidence = agreement * min(1.0, 0.5 + margin) * (1 - 0.5 ** exact) * min(1.0, 1.5 * share)
+    x0, y0 = stages["box"][:2]
+    lines, seen = [], set()
+    for data, key, a, b, pts in spans[length]:
+        if data == voted and key not in seen and len(lines) < 12:
+            seen.add(key)
+            lines.append(pts[min(a, b):max(a, b) + 1] / np.float32(scale) + np.float32([x0, y0]))
     seconds = time.perf_counter() - start
     stages["seconds"] = seconds
     return ScanResult(bits=voted, id=payload.id, check=payload.check, confidence=round(confidence, 3),
                       profiles=count, exact=exact, lengths=dict(stages["lengths"]), M=math.exp(log_m),
-                      seconds=seconds, stages=stages)
+                      seconds=seconds, stages=stages, lines=lines)
