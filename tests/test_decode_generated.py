@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import pytest
 
 from layercode import shapes
@@ -11,6 +13,7 @@ from layercode.plan import make_plan
 
 @pytest.mark.parametrize("shape,view", [("sphere", (30.0, 15.0)), ("vase", (100.0, 0.0))])
 def test_rendered_shape_decodes_with_crc(shape, view):
+    """The graph decoder alone."""
     render = pytest.importorskip("layercode.render")
     from layercode.decode import decode_image
 
@@ -22,6 +25,35 @@ def test_rendered_shape_decodes_with_crc(shape, view):
     assert result.found, result.reason
     assert result.id == 1234567 and result.check == "ok"
     assert result.bits == plan.code_bits
+
+
+VIEWS = [("vase", (30.0, 15.0)), ("vase", (100.0, 0.0)), ("vase", (200.0, 25.0)), ("vase", (300.0, -10.0)),
+         ("sphere", (30.0, 15.0)), ("sphere", (200.0, 25.0)), ("sphere", (60.0, 30.0)),
+         ("bracket", (30.0, 15.0)), ("bracket", (100.0, 0.0)), ("bracket", (300.0, -10.0)), ("bracket", (150.0, 10.0)),
+         ("cheese_wedge", (100.0, 0.0)), ("cheese_wedge", (300.0, -10.0)), ("cheese_wedge", (150.0, 10.0))]
+
+
+@functools.lru_cache(maxsize=None)
+def _plan_and_mesh(shape):
+    mesh = getattr(shapes, shape)()
+    height = float(mesh.bounds[1][2] - mesh.bounds[0][2])
+    return mesh, make_plan(height, 7654321, copies=2)
+
+
+@pytest.mark.parametrize("shape,view", VIEWS, ids=[f"{s}-{v[0]:.0f},{v[1]:.0f}" for s, v in VIEWS])
+def test_default_reader_on_rendered_views(shape, view):
+    """The default reader (profile reader, then the graph decoder) on several views of the
+    generated shapes: a vase, a sphere, a plate-and-wall bracket with holes and a wedge with
+    many holes; the length is found by the reader and the crc8 vouches for it."""
+    render = pytest.importorskip("layercode.render")
+    from layercode.decode import photo_from_array
+    from layercode.decode.readers import read_tag
+
+    mesh, plan = _plan_and_mesh(shape)
+    rgba = render.render_plan(mesh, plan, view=view, size=768)
+    result = read_tag(photo_from_array(rgba[..., :3], rgba[..., 3]))
+    assert result.found, result.reason
+    assert result.id == 7654321 and result.check == "ok" and result.bits == plan.code_bits
 
 
 def test_rendered_shape_without_tag_is_refused():

@@ -2,7 +2,7 @@
 
 Truth: the file name ``<code>_<view>``, the code in decimal, 24 bits, MSB first. Each image
 must be read right or refused (no misreads); the share read is held to at least the floors
-measured when this was written (the issue's targets are higher: all 10 successful renders,
+measured when this was written with the default reader (the issue's targets: all 10 successful renders,
 4 of the 7 failed ones, half the JPEGs — see docs/decoder.md for the figures).
 """
 
@@ -21,9 +21,9 @@ SUCCESSFUL = sorted((DATA / "renders" / "successful").glob("*.png"))
 FAILED = sorted((DATA / "renders" / "failed").glob("*.png"))
 JPEG_SAMPLE = sorted((DATA / "jpeg").glob("*.jpg"))[::20]  # 75 fixed images
 
-FLOOR_SUCCESSFUL = 3
-FLOOR_FAILED = 1
-FLOOR_JPEG = 7
+FLOOR_SUCCESSFUL = 6   # measured 6 (default reader: profile reader, then the graph decoder)
+FLOOR_FAILED = 1       # measured 1
+FLOOR_JPEG = 41        # measured 42 of the 75; one image of slack for floating-point differences
 
 
 def need(files):
@@ -33,9 +33,10 @@ def need(files):
 
 @functools.lru_cache(maxsize=None)
 def decoded(path: Path):
-    from layercode.decode import decode_file
+    from layercode.decode import read_photo
+    from layercode.decode.readers import read_tag
 
-    return decode_file(path, bits=24, check="none")
+    return read_tag(read_photo(path), bits=24, check="none")  # the default reader, as the CLI
 
 
 def truth(path: Path) -> int:

@@ -25,11 +25,12 @@ def stripe_units(bits, copies=2, M=2.0, N=4.0):
 
 
 def stripe_photo(bits=CODE, size=480, h_px=4.0, angle_deg=20.0, bend=0.0, holes=0, copies=2, M=2.0, N=4.0,
-                 shading=0.4, noise=2.0, seed=0, colours=((205, 95, 95), (95, 105, 150))):
+                 shading=0.4, noise=2.0, seed=0, colours=((205, 95, 95), (95, 105, 150)), shift_px=0.0):
     """RGB uint8 photo of coding layers on a black background, and the object mask.
 
     Layer boundaries are level lines of u = x·cosθ + y·sinθ (+ a quadratic bend along v);
-    layer i spans units[i]·h_px px of u and alternates between the two colours.
+    layer i spans units[i]·h_px px of u and alternates between the two colours. ``shift_px``
+    moves every boundary that far into the odd (darker, "black") layers, as JPEG does.
     """
     rng = np.random.default_rng(seed)
     units = np.asarray(stripe_units(bits, copies, M, N))
@@ -41,6 +42,10 @@ def stripe_photo(bits=CODE, size=480, h_px=4.0, angle_deg=20.0, bend=0.0, holes=
     u = u + bend * (v / size) ** 2 * size + edges[-1] / 2
     layer = np.searchsorted(edges, u, side="right") - 1
     inside = (layer >= 0) & (layer < len(units)) & (np.abs(v) < size * 0.42)
+    if shift_px:
+        at = np.clip(layer, 0, len(units) - 1)
+        near = np.minimum(u - edges[at], edges[at + 1] - u)
+        layer = np.where((layer % 2 == 1) & (near < shift_px), layer + 1, layer)
     for _ in range(holes):
         hx, hy = rng.uniform(0.3, 0.7, 2) * size
         inside &= (xx - hx) ** 2 + (yy - hy) ** 2 > (size * 0.05) ** 2
@@ -131,6 +136,48 @@ def test_majority_vote_weights_each_start_once():
     assert bits == "1" and agreement[0] == pytest.approx(2 / 3)
 
 
+def test_colour_bias_is_the_mode_of_the_bit0_pairs():
+    """Thin/thin, thick/thick and bit-1 pairs with boundaries 0.4 px inside the black layers;
+    the thick layers are all white (as one code can make them), so the bit-1 ratios are
+    lopsided and the plain median of (h_white − h_black)/4 is pulled away from the shift."""
+    rng = np.random.default_rng(1)
+    delta, h = 0.4, 6.0
+    true_white = np.r_[np.full(200, h), np.full(100, 2 * h), np.full(400, 2 * h)]
+    true_black = np.r_[np.full(200, h), np.full(100, 2 * h), np.full(400, h)]
+    noise = rng.normal(0, 0.3, (2, len(true_white)))
+    h_white = (true_white + 2 * delta + noise[0]).astype(np.float32)
+    h_black = (true_black - 2 * delta + noise[1]).astype(np.float32)
+    n = len(h_white)
+    flip = rng.random(n) < 0.5  # the white layer on side a or b
+    colour = np.array([0, segment.BLACK, segment.WHITE], np.int8)
+    a = np.where(flip, 2, 1)
+    b = 3 - a
+    samples = regions.Samples(segment=np.zeros(n, np.int64), a=a, b=b, point=np.zeros((n, 2), np.float32),
+                              normal=np.zeros((n, 2), np.float32), h_a=np.where(flip, h_white, h_black),
+                              h_b=np.where(flip, h_black, h_white), cens_a=np.zeros(n, bool),
+                              cens_b=np.zeros(n, bool), far_a=np.full(n, -1), far_b=np.full(n, -1))
+    estimate, used = ratios.colour_bias(samples, colour)
+    assert abs(estimate - delta) < 0.1
+    assert 200 < used <= 400  # the bit-0 pairs, not the bit-1 ones
+    median_only, _ = ratios.colour_bias(samples, colour, window=0)
+    assert abs(median_only - delta) > 0.3  # what the mode avoids
+    fixed = ratios.remove_colour_bias(samples, colour, estimate)
+    r = np.log(fixed.h_b / fixed.h_a)
+    assert abs(np.median(np.abs(r[:300]))) < 0.05  # bit-0 pairs: equal again
+    assert abs(np.median(np.abs(r[300:])) - math.log(2)) < 0.05
+
+
+def test_colour_features_in_gamma_encoded_values():
+    img, inside, _ = stripe_photo(shading=0.0)
+    light = segment.lightness(img)
+    lin = segment.colour_features(img, light, False, 40, inside)
+    gam = segment.colour_features(img, light, False, 40, inside, linear=False)
+    assert np.allclose(lin[..., 2], gam[..., 2])  # the lightness detail is the same
+    r, g, b = (img[inside].astype(np.float64) / 255).T
+    assert np.allclose(gam[inside][:, 0], 100 * r / (r + g + b + 1e-2), atol=1e-3)
+    assert not np.allclose(lin[inside][:, 0], gam[inside][:, 0], atol=1.0)
+
+
 # --- end to end ---------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("kw", [dict(), dict(angle_deg=-50.0), dict(bend=0.3), dict(holes=3),
@@ -145,6 +192,22 @@ def test_decodes_synthetic_stripes(kw):
     assert result.confidence > 0.8
     assert "M_estimate" in result.stages
     assert abs(result.stages["M_estimate"] - kw.get("M", 2.0)) < 0.3 * kw.get("M", 2.0)
+
+
+def test_boundaries_shifted_into_black_are_measured_back():
+    """Every boundary 1.3 px inside the black layers (thin black 1.4 px, thin white 6.6 px):
+    read right once the bias is removed, and the bias is measured at the working scale."""
+    img, _, _ = stripe_photo(h_px=4.0, shift_px=1.3)
+    result = decode_image(img, bits=24, check="none")
+    assert result.found and result.bits == CODE, result.reason
+    assert abs(result.stages["colour_bias_px"] - 1.3 * result.stages["scale"]) < 0.35 * result.stages["scale"]
+    assert abs(result.stages["M_estimate"] - 2.0) < 0.3
+    from dataclasses import replace
+
+    from layercode.decode import Settings
+
+    plain = decode_image(img, bits=24, check="none", settings=replace(Settings(), colour_bias=False))
+    assert not (plain.found and plain.bits == CODE)  # the shift is large enough to matter
 
 
 def test_finds_the_length_and_the_crc_format_by_itself():

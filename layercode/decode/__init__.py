@@ -43,6 +43,11 @@ class Settings:
     slide_widths: float = 4.0         # dead ends may slide this far along the layer (0 = off)
     cell_widths: float = 4.0          # boundary pieces are cut into squares of this many stripe widths
     subpixel: bool = False            # place boundaries at the colour score's zero crossings
+    gamma_photos: bool = True         # colour features of photos without alpha from gamma-encoded values
+    colour_bias: bool = True          # measure and remove the per-image black/white boundary shift
+    bias_window: float = 0.3          # the shift is the mode of the bit-0 signed ratios within this (0: median)
+    bias_levels: float = 0.2          # the mode search starts at this quantile's difference between the colours
+    bias_threshold: bool = True       # remove the shift by moving the label threshold (else the thicknesses)
     per_edge: int = 16                # thickness samples per boundary piece
     delta: float = 0.35               # direction agreement of consecutive steps (paper's Δ)
     min_paths: int = 64               # early termination: paths before the agreement check (K)
@@ -88,7 +93,8 @@ def _resize(array: np.ndarray, scale: float) -> np.ndarray:
     return cv2.resize(array, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC)
 
 
-def _labels_at(photo: Photo, scale: float, model, background, width_px: float | None, box=None):
+def _labels_at(photo: Photo, scale: float, model, background, width_px: float | None, box=None,
+               linear: bool = True):
     """(mask, colour model, background, labels) of the photo (cropped to ``box`` = (x0, y0,
     x1, y1) full-resolution px) resized by ``scale``."""
     image = photo.rgb if photo.alpha is None else photo.rgba
@@ -103,7 +109,7 @@ def _labels_at(photo: Photo, scale: float, model, background, width_px: float | 
     mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background)
     light = segment.lightness(rgb)
     mask = segment.reject_highlights_shadows(light, mask, rgb=None if photo.grey else rgb)
-    feats = segment.colour_features(rgb, light, photo.grey, 4 * (width_px or 8.0), mask)
+    feats = segment.colour_features(rgb, light, photo.grey, 4 * (width_px or 8.0), mask, linear=linear)
     if model is None:
         if mask.sum() < 50:
             return mask, None, background, None, None
@@ -162,7 +168,8 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
 
     # 1. A coarse look: colours, object, stripe width.
     probe = min(1.0, settings.probe_side_px / max(h0, w0))
-    mask, model, background, labels, _ = _labels_at(photo, probe, None, None, None)
+    linear = photo.alpha is not None or not settings.gamma_photos
+    mask, model, background, labels, _ = _labels_at(photo, probe, None, None, None, linear=linear)
     if labels is None:
         return _no_tag("no object in the photo (empty scene)", start, stages)
     stages["colour_separation"] = round(model.d, 2)
@@ -182,7 +189,8 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     stages["scale"] = round(scale, 3)
     box = _object_box(mask, probe, (h0, w0))
     stages["box"] = list(box)
-    mask, model, background, labels, score = _labels_at(photo, scale, model, background, settings.target_width_px, box)
+    mask, model, background, labels, score = _labels_at(photo, scale, model, background, settings.target_width_px, box,
+                                                        linear=linear)
     width = regions.layer_width(labels)
     if not math.isfinite(width):
         return _no_tag("no stripes at the working scale", start, stages)
@@ -197,6 +205,42 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
         return _no_tag("no boundaries between black and white regions", start, stages)
     samples = regions.thickness_samples(reg.ids, bnd, max_len=5 * width, per_segment=settings.per_edge,
                                         score=score if settings.subpixel else None, colour=reg.colour)
+    if settings.colour_bias:
+        delta, _ = ratios.colour_bias(samples, reg.colour, window=settings.bias_window,
+                                      levels=settings.bias_levels)
+        stages["colour_bias_px"] = round(delta, 3)
+        clock.lap('bias')
+        if settings.bias_threshold:
+            # move the label threshold by δ px × the score's slope across the boundaries
+            gx = cv2.Sobel(score, cv2.CV_32F, 1, 0, ksize=3) / 8
+            gy = cv2.Sobel(score, cv2.CV_32F, 0, 1, ksize=3) / 8
+            pick = slice(None, None, max(1, len(samples) // 4000))
+            pt, nv = samples.point[pick], samples.normal[pick]
+            slope = np.abs(regions._bilinear(gx, pt) * nv[:, 0] + regions._bilinear(gy, pt) * nv[:, 1])
+            # at most a quarter of the way to a cluster mean (the means score ±d²/2): a sharp
+            # edge has no slope to move along
+            cap = 0.25 * model.d ** 2
+            wanted = float(delta * np.median(slope)) if len(slope) else 0.0
+            shift = float(np.clip(wanted, -cap, cap))
+            stages["colour_bias_score"] = round(shift, 3)
+            score = score - np.float32(shift)
+            labels = segment.label_colours(None, model, mask, smooth=3, score=score)
+            reg = regions.label_regions(labels, min_area=max(4, int(0.15 * width * width)))
+            bnd = regions.boundary(reg.ids, labels, sigma=max(1.0, width / 4), cell_px=settings.cell_widths * width)
+            if bnd.segments == 0:
+                return _no_tag("no boundaries between black and white regions", start, stages)
+            samples = regions.thickness_samples(reg.ids, bnd, max_len=5 * width, per_segment=settings.per_edge,
+                                                score=score if settings.subpixel else None, colour=reg.colour)
+            if shift != wanted:
+                # the threshold could not move far enough: take the rest off the thicknesses
+                # (only then: re-measuring after every move gained 5 reads and 4 misreads)
+                delta, _ = ratios.colour_bias(samples, reg.colour, window=settings.bias_window,
+                                              levels=settings.bias_levels)
+                stages["colour_bias_left_px"] = round(delta, 3)
+            else:
+                delta = 0.0
+            clock.lap('relabel')
+        samples = ratios.remove_colour_bias(samples, reg.colour, delta)
     clock.lap('samples')
     edges = ratios.edge_table(samples, bnd.seg_a, bnd.seg_b)
     stages.update(regions=reg.count, pieces=len(edges))

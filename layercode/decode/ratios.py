@@ -147,3 +147,75 @@ def find_markers(edges: Edges, regions_count: int, log_m: float, log_n: float) -
     marked[edges.b[np.nan_to_num(edges.b_thicker, nan=-9) > thr]] = True
     marked[edges.a[np.nan_to_num(edges.a_thicker, nan=-9) > thr]] = True
     return np.nonzero(marked)[0]
+
+
+def colour_bias(samples: Samples, colour: np.ndarray, max_ratio: float = 1.0, window: float = 0.3,
+                levels: float = 0.2, iterations: int = 20, limit: float = np.inf) -> tuple[float, int]:
+    """The boundary shift δ (px) that makes black and white layers equally thick.
+
+    If every boundary lies δ px inside the black layer, a white layer measures 2δ too thick
+    and a black one 2δ too thin; sample i is explained exactly by δ_i = (h_white − h_black)/4.
+    Neighbours of equal thickness (bit 0, thin/thin or thick/thick) are as often black-first
+    as white-first, so their signed ratio log((h_white − 2δ)/(h_black + 2δ)) is centred on 0.
+    Bit-1 pairs (±log M) are not balanced within one image: the colour of the thick layers
+    is fixed by the code, and every copy repeats it; so the plain median of δ_i (``window``
+    0; |log ratio| ≤ ``max_ratio``, marker neighbours being one colour in every copy) is
+    pulled towards them, and δ is instead the *mode* of the bit-0 cluster. It is searched
+    from the difference of the thin-layer levels (the ``levels`` quantile of each colour's
+    thicknesses, ÷ 4; with a large shift a thin white layer next to a thick black one looks
+    more equal than two thin layers, so a search from 0 can lock on that pair) by mean
+    shift: δ ← the mean of δ_i over the samples whose corrected |signed ratio| is below
+    ``window`` (the mean also undoes the whole-pixel steps of the marches), within
+    ±``limit``. Samples with a censored side are left out. ``colour`` is per region (1
+    black, 2 white).
+    Returns (δ, samples in the final window); (0, 0) without samples.
+    """
+    from layercode.decode.segment import WHITE
+
+    ok = ~samples.cens_a & ~samples.cens_b & (samples.h_a > 0) & (samples.h_b > 0)
+    ok &= np.abs(np.log(np.maximum(samples.h_b, 1e-3) / np.maximum(samples.h_a, 1e-3))) <= max_ratio
+    if not ok.any():
+        return 0.0, 0
+    b_white = colour[samples.b[ok]] == WHITE
+    h_white = np.where(b_white, samples.h_b[ok], samples.h_a[ok]).astype(np.float64)
+    h_black = np.where(b_white, samples.h_a[ok], samples.h_b[ok]).astype(np.float64)
+    each = (h_white - h_black) / 4
+    delta = float(np.median(each)) if window <= 0 else 0.0
+    used = len(each)
+    if levels > 0 and window > 0:
+        # the start: the difference of the thin-layer levels (the ``levels`` quantile of each
+        # colour's thicknesses; marches step whole pixels, so each value is spread over ±0.5)
+        sel = ~samples.cens_a & ~samples.cens_b & (samples.h_a > 0) & (samples.h_b > 0)
+        bw = colour[samples.b[sel]] == WHITE
+        hw = np.where(bw, samples.h_b[sel], samples.h_a[sel]).astype(np.float64)
+        hb = np.where(bw, samples.h_a[sel], samples.h_b[sel]).astype(np.float64)
+        jitter = np.random.default_rng(0).uniform(-0.5, 0.5, (2, len(hw)))
+        delta = float(np.quantile(hw + jitter[0], levels) - np.quantile(hb + jitter[1], levels)) / 4
+        delta = float(np.clip(delta, -limit, limit))
+    for _ in range(iterations if window > 0 else 0):
+        r = np.log(np.maximum(h_white - 2 * delta, 1e-3) / np.maximum(h_black + 2 * delta, 1e-3))
+        sel = np.abs(r) < window
+        if sel.sum() < 8:
+            break
+        new = float(np.clip(each[sel].mean(), -limit, limit))
+        used = int(sel.sum())
+        if abs(new - delta) < 1e-3:
+            delta = new
+            break
+        delta = new
+    return delta, used
+
+
+def remove_colour_bias(samples: Samples, colour: np.ndarray, delta: float, floor: float = 0.25) -> Samples:
+    """``samples`` with white thicknesses 2δ thinner and black ones 2δ thicker (≥ ``floor`` px)."""
+    from dataclasses import replace
+
+    from layercode.decode.segment import WHITE
+
+    if delta == 0.0 or len(samples) == 0:
+        return samples
+    sign_a = np.where(colour[samples.a] == WHITE, -2.0, 2.0).astype(np.float32)
+    shift = np.float32(delta) * sign_a
+    h_a = np.maximum(samples.h_a + shift, np.float32(floor)).astype(np.float32)
+    h_b = np.maximum(samples.h_b - shift, np.float32(floor)).astype(np.float32)
+    return replace(samples, h_a=h_a, h_b=h_b)

@@ -36,8 +36,8 @@ from layercode.decode.io import Photo, photo_from_array
 from layercode.payload import PayloadFormat, decode_payload, formats_for_length, total_bits
 
 __all__ = ["ScanSettings", "ScanResult", "Colours", "fit_colours", "stripe_width", "scan_decode", "stripe_value",
-           "normal_field", "seed_points", "trace_profiles", "run_lengths", "fit_log_m", "two_levels",
-           "strings_in_runs", "vote"]
+           "normal_field", "seed_points", "trace_profiles", "distinct_profiles", "level_profile", "run_lengths", "fit_log_m", "two_levels",
+           "marker_pairs", "read_levels", "strings_in_runs", "vote"]
 
 
 @dataclass(frozen=True)
@@ -45,12 +45,12 @@ class ScanSettings:
     """Tunable constants (``_px`` at the working scale)."""
 
     probe_side_px: int = 512        # long side of the first look (colours, stripe width, box)
-    target_width_px: float = 8.0   # median stripe width wanted at the working scale
+    target_width_px: float = 6.0   # median stripe width wanted at the working scale
     max_upscale: float = 4.0
     min_stripe_px: float = 1.2     # narrower stripes at full resolution: refuse
     min_separation: float = 2.0    # colour clusters closer than this (pooled σ): refuse
     seeds: int = 800               # seeds on a grid over the object
-    step_px: float = 0.5           # streamline step
+    step_px: float = 1.0           # streamline step
     turn_cos: float = 0.8          # stop where the normal turns by more than acos(turn_cos)
     min_run_px: float = 1.0        # runs shorter than this are speckle, merged into the neighbours
     level_windows: tuple = (2.0, 5.0)  # the cut follows the local mid-level over ± this many widths (0: fixed 0.5);
@@ -64,7 +64,7 @@ class ScanSettings:
     min_agreement: float = 0.6     # weighted majority of every bit
     min_margin: float = 0.3        # every bit's median level margin (raw payloads)
     min_share: float = 0.34        # share of all voting sites on the chosen length (hint given)
-    open_share: float = 0.5        # the same without a hint
+    open_share: float = 0.5        # the same for a raw payload without a hint
     open_raw_min_bits: int = 8     # shortest raw payload accepted without a length hint
 
 
@@ -299,6 +299,26 @@ def trace_profiles(value, mask, nx, ny, coherence, seeds, step_px: float = 0.75,
     return profiles, points
 
 
+def distinct_profiles(profiles: list, points: list, tolerance_px: float) -> tuple[list, list]:
+    """Drop the profiles traced again from another seed on the same streamline (both ends
+    within ``tolerance_px`` of an earlier profile's ends, either way round): they read the
+    same runs and would only repeat the same votes."""
+    seen: set = set()
+    keep_p, keep_q = [], []
+    for prof, pts in zip(profiles, points):
+        if len(pts) < 2:
+            continue
+        a = tuple(np.round(pts[0] / (2 * tolerance_px)).astype(int))
+        b = tuple(np.round(pts[-1] / (2 * tolerance_px)).astype(int))
+        key = (a, b) if a <= b else (b, a)
+        if key in seen:
+            continue
+        seen.add(key)
+        keep_p.append(prof)
+        keep_q.append(pts)
+    return keep_p, keep_q
+
+
 def level_profile(profile: np.ndarray, window: int) -> np.ndarray:
     """``profile`` shifted so that its local midpoint is 0.5: the midpoint of the running
     maximum and minimum over ± ``window`` samples (shading darkens both colours alike, so a
@@ -374,87 +394,109 @@ def fit_log_m(abs_ratios: np.ndarray, log_n: float, iterations: int = 40) -> flo
 
 
 def two_levels(y: np.ndarray, order: int = 1, iterations: int = 8):
-    """Split log widths ``y`` into thin (0) and thick (1) layers on a polynomial trend.
+    """Split log widths into thin (0) and thick (1) layers on a polynomial trend.
 
-    Fits y ≈ trend(i) + c·z (least squares, z ∈ {0, 1}, alternating with the
-    reclassification z = y − trend > c/2). Returns (z, margin, c): ``margin`` per layer is
-    |y − trend − c/2| / (c/2) (0 on the threshold, 1 on a level); None when one level is
-    empty or c ≤ 0.05.
+    ``y`` is one string's log widths (n,) or several strings of one length (K×n). Fits
+    y ≈ trend(i) + c·z (least squares, z ∈ {0, 1}, alternating with the reclassification
+    z = y − trend > c/2). Returns (z, margin, c) — int8 K×n, float K×n, float K (without
+    the K axis for a 1-D ``y``): ``margin`` per layer is |y − trend − c/2| / (c/2) (0 on the
+    threshold, 1 on a level); c is NaN where a level is empty or c ≤ 0.05 (no two levels).
     """
-    n = len(y)
+    single = np.ndim(y) == 1
+    y = np.atleast_2d(np.asarray(y, np.float64))
+    k, n = y.shape
     t = np.linspace(-1.0, 1.0, n)
-    basis = np.stack([t ** k for k in range(order + 1)], 1)
-    z = (y > np.median(y)).astype(np.float64)
+    basis = np.stack([t ** p for p in range(order + 1)], 1)  # n×q
+    z = (y > np.median(y, axis=1, keepdims=True)).astype(np.float64)
+    ridge = 1e-9 * np.eye(order + 2)
     for _ in range(iterations):
-        if z.all() or not z.any():
-            return None
-        coef, *_ = np.linalg.lstsq(np.concatenate([basis, z[:, None]], 1), y, rcond=None)
-        c = float(coef[-1])
-        if c <= 0.05:
-            return None
-        trend = basis @ coef[:-1]
-        new = (y - trend > c / 2).astype(np.float64)
+        design = np.concatenate([np.broadcast_to(basis, (k, n, order + 1)), z[..., None]], 2)  # K×n×(q+1)
+        gram = np.einsum("kni,knj->kij", design, design) + ridge
+        coef = np.linalg.solve(gram, np.einsum("kni,kn->ki", design, y)[..., None])[..., 0]
+        c = coef[:, -1]
+        trend = coef[:, :-1] @ basis.T
+        new = (y - trend > c[:, None] / 2).astype(np.float64)
         if (new == z).all():
             break
         z = new
-    if z.all() or not z.any():
-        return None
-    return z.astype(np.int8), np.abs(y - trend - c / 2) / (c / 2), c
+    both = z.any(1) & ~z.all(1)
+    c = np.where(both & (c > 0.05), c, np.nan)
+    margin = np.abs(y - trend - c[:, None] / 2) / (np.abs(c[:, None]) / 2)
+    z = z.astype(np.int8)
+    return (z[0], margin[0], c[0]) if single else (z, margin, c)
 
 
-def strings_in_runs(lengths: np.ndarray, log_m: float, log_n: float, data_bits: int | None = None,
-                    local_runs: int = 4, loose: float = 0.25, order: int = 1):
-    """The data bit strings (printed order) between markers of one profile.
+def marker_pairs(lengths: np.ndarray, log_m: float, log_n: float, data_bits: int | None = None,
+                 local_runs: int = 4, loose: float = 0.25) -> list[tuple[int, int]]:
+    """Run indices (i, j) of the two markers bounding each candidate string of one profile.
 
-    Returns [(data bits, index of the first marker run, margin of every data bit)]. A marker
-    is a run thicker than √(M·N) × the local thin-layer level (25th percentile of the runs
-    within ± ``local_runs``); without a hint every two consecutive markers bound a string.
-    With ``data_bits`` (the framed length) the markers are matched in pairs exactly
-    ``data_bits`` + 4 runs apart, both ends at least ``cut − loose·log M`` above the level and
-    no marker between them. The layers between are split into two levels
-    (:func:`two_levels`); a bit is 1 where the level changes, and its margin is the smaller
-    of its two layers' margins. A string is dropped when the level contrast is not near
-    log M, or when it does not start (in one of the two directions) with two thin layers and
-    the guard bits 0 … 1.
+    A marker is a run thicker than √(M·N) × the local thin-layer level (25th percentile of
+    the runs within ± ``local_runs``); without a hint every two consecutive markers bound a
+    string. With ``data_bits`` (the framed length) the markers are matched in pairs exactly
+    ``data_bits`` + 4 runs apart, both ends at least ``cut − loose·log M`` above the level
+    and no marker between them.
     """
     n = len(lengths)
-    if n < 6:
+    if n < max(6, local_runs + 2) or (data_bits is not None and n < data_bits + 5):
         return []
     logl = np.log(np.maximum(lengths, 1e-6))
-    pad = np.pad(logl, local_runs, mode="reflect")
+    pad = np.concatenate([logl[local_runs:0:-1], logl, logl[-2:-local_runs - 2:-1]])  # reflected ends
     windows = np.lib.stride_tricks.sliding_window_view(pad, 2 * local_runs + 1)
     level = np.partition(windows, local_runs // 2, axis=1)[:, local_runs // 2]  # 25th percentile
     cut = (log_m + log_n) / 2
     marker = logl - level >= cut
     if data_bits is None:
         at = np.nonzero(marker)[0]
-        pairs = list(zip(at[:-1], at[1:]))
-    else:  # both ends may stand out less, but none between them may stand out at all
-        near = np.nonzero(logl - level >= cut - loose * log_m)[0]
-        gap = data_bits + 4
-        ok = set(near.tolist())
-        strong = np.cumsum(marker)
-        pairs = [(i, i + gap) for i in near if i + gap in ok and strong[i + gap - 1] == strong[i]]
+        return [(int(i), int(j)) for i, j in zip(at[:-1], at[1:]) if j - i >= 6]
+    near = np.nonzero(logl - level >= cut - loose * log_m)[0]
+    gap = data_bits + 4
+    ok = np.zeros(n + gap + 1, bool)
+    ok[near] = True
+    strong = np.cumsum(marker)
+    i = near[(near + gap < n)]
+    i = i[ok[i + gap] & (strong[np.minimum(i + gap - 1, n - 1)] == strong[i])]
+    return [(int(a), int(a + gap)) for a in i]
+
+
+def read_levels(logl: np.ndarray, log_m: float, order: int = 1) -> list:
+    """Framed data bits from the log widths of the layers between two markers (K×n, one
+    string per row, all of one length): per row (data bits in printed order, margin of
+    every data bit) or None.
+
+    The layers are split into two levels (:func:`two_levels`); a bit is 1 where the level
+    changes, and its margin is the smaller of its two layers' margins. A row is dropped
+    when the level contrast is not near log M, or when it does not start (in one of the two
+    directions) with two thin layers and the guard bits 0 … 1.
+    """
+    z, margin, contrast = two_levels(logl, order)
     out = []
-    for i, j in pairs:
-        if j - i < 6:
+    for zr, mr, c in zip(z, margin, contrast):
+        if not 0.5 * log_m < c < 1.6 * log_m:  # NaN fails too
+            out.append(None)
             continue
-        got = two_levels(logl[i + 1:j], order)
-        if got is None:
-            continue
-        z, margin, contrast = got
-        if not 0.5 * log_m < contrast < 1.6 * log_m:
-            continue
-        pair_bits = "".join("1" if a != b else "0" for a, b in zip(z[:-1], z[1:]))
-        forwards = z[0] == 0 and z[1] == 0 and pair_bits[-1] == "1"
-        backwards = z[-1] == 0 and z[-2] == 0 and pair_bits[0] == "1"
-        if forwards == backwards:
-            continue
-        data = codec.frame_from_pair_bits(pair_bits)
+        pair_bits = "".join("1" if a != b else "0" for a, b in zip(zr[:-1], zr[1:]))
+        forwards = zr[0] == 0 and zr[1] == 0 and pair_bits[-1] == "1"
+        backwards = zr[-1] == 0 and zr[-2] == 0 and pair_bits[0] == "1"
+        data = codec.frame_from_pair_bits(pair_bits) if forwards != backwards else None
         if not data:
+            out.append(None)
             continue
-        bit_margin = np.minimum(margin[:-1], margin[1:])
-        out.append((data, int(i), bit_margin[1:-1] if forwards else bit_margin[::-1][1:-1]))
+        bit_margin = np.minimum(mr[:-1], mr[1:])
+        out.append((data, bit_margin[1:-1] if forwards else bit_margin[::-1][1:-1]))
+    return out
+
+
+def strings_in_runs(lengths: np.ndarray, log_m: float, log_n: float, data_bits: int | None = None,
+                    local_runs: int = 4, loose: float = 0.25, order: int = 1):
+    """The data bit strings (printed order) between markers of one profile:
+    [(data bits, index of the first marker run, margin of every data bit)]
+    (:func:`marker_pairs`, then :func:`read_levels`)."""
+    logl = np.log(np.maximum(np.asarray(lengths, np.float64), 1e-6))
+    out = []
+    for i, j in marker_pairs(lengths, log_m, log_n, data_bits, local_runs, loose):
+        got = read_levels(logl[None, i + 1:j], log_m, order)[0]
+        if got is not None:
+            out.append((got[0], i, got[1]))
     return out
 
 
@@ -512,6 +554,8 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
     if len(seeds) < settings.min_sites:
         return refuse("the object is too small")
     profiles, points = trace_profiles(value, mask, nx, ny, coh, seeds, settings.step_px, settings.turn_cos)
+    profiles, points = distinct_profiles(profiles, points, settings.step_px)
+    stages["profiles"] = len(profiles)
     runs, run_points = [], []
     for widths in settings.level_windows:
         window = int(round(widths * width / settings.step_px))
@@ -537,29 +581,54 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
     want = None
     if bits is not None:
         want = total_bits(PayloadFormat(bits=bits, check=check, ecc_symbols=ecc_symbols))
-    groups: dict[int, list] = {}
-    spans: dict[int, list] = {}
-    for (lengths, centres), pts in zip(runs, run_points):
-        for data, i, mags in strings_in_runs(lengths, log_m, log_n, want if bits is not None else None,
-                                             settings.local_runs, settings.loose, settings.trend_order):
-            if bits is not None and len(data) != want:
-                continue
-            x, y = pts[min(len(pts) - 1, int(round(centres[i])))]
-            key = (int(x // cell), int(y // cell))
-            groups.setdefault(len(data), []).append((data, key, mags))
-            j = min(len(pts) - 1, int(round(centres[min(len(centres) - 1, i + len(data) + 4)])))
-            spans.setdefault(len(data), []).append((data, key, int(round(centres[i])), j, pts))
+    logs = [np.log(np.maximum(lengths, 1e-6)) for lengths, _ in runs]
+
+    def collect(data_bits):
+        """Strings of the framed length ``data_bits`` (None: between consecutive markers),
+        grouped by length: (votes, where they were read)."""
+        groups: dict[int, list] = {}
+        spans: dict[int, list] = {}
+        by_length: dict[int, list] = {}  # layers between the markers → [(profile, i, j)], read in one batch
+        for p, (lengths, _) in enumerate(runs):
+            for i, j in marker_pairs(lengths, log_m, log_n, data_bits, settings.local_runs, settings.loose):
+                by_length.setdefault(j - i - 1, []).append((p, i, j))
+        for cands in by_length.values():
+            block = np.stack([logs[p][i + 1:j] for p, i, j in cands])
+            for (p, i, j), got in zip(cands, read_levels(block, log_m, settings.trend_order)):
+                if got is None or (data_bits is not None and len(got[0]) != data_bits):
+                    continue
+                data, mags = got
+                centres, pts = runs[p][1], run_points[p]
+                x, y = pts[min(len(pts) - 1, int(round(centres[i])))]
+                key = (int(x // cell), int(y // cell))
+                groups.setdefault(len(data), []).append((data, key, mags))
+                spans.setdefault(len(data), []).append((data, key, int(round(centres[i])),
+                                                        min(len(pts) - 1, int(round(centres[j]))), pts))
+        return groups, spans
+
+    groups, spans = collect(want)
+    if bits is None and groups:
+        # the lengths proposed between consecutive markers, re-read with the markers matched
+        # exactly that far apart (one noisy marker between them no longer splits the string)
+        proposed = [L for L in sorted(groups, key=lambda L: -len({k for _, k, _ in groups[L]}))
+                    if formats_for_length(L, check, ecc_symbols) is not None][:3]
+        for length in proposed:
+            exact_groups, exact_spans = collect(length)
+            if length in exact_groups and len(exact_groups[length]) >= len(groups[length]):
+                groups[length], spans[length] = exact_groups[length], exact_spans[length]
     sites = {L: len({k for _, k, _ in g}) for L, g in groups.items()}
     stages["lengths"] = dict(sorted(sites.items(), key=lambda kv: -kv[1])[:5])
     if not groups:
         return refuse("no complete string between two markers")
     all_sites = len({k for g in groups.values() for _, k, _ in g})
     best = None
-    for length in sorted(groups, key=lambda L: -sites[L])[:3]:
-        fmt = PayloadFormat(bits=bits, check=check, ecc_symbols=ecc_symbols) if bits is not None \
+    def format_of(length):
+        return PayloadFormat(bits=bits, check=check, ecc_symbols=ecc_symbols) if bits is not None \
             else formats_for_length(length, check, ecc_symbols)
-        if fmt is None:
-            continue
+
+    readable = [L for L in sorted(groups, key=lambda L: -sites[L]) if format_of(L) is not None]
+    for length in readable[:3]:
+        fmt = format_of(length)
         voted, agreement, count, exact, margin = vote(groups[length])
         payload = decode_payload(voted, fmt)
         cand = (payload.check != "failed", count, length, fmt, voted, agreement, exact, payload, margin)
@@ -583,7 +652,7 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
         reasons.append(f"a bit is uncertain (agreement {agreement:.2f})")
     if margin < (settings.min_margin if fmt.is_raw else 0.0):
         reasons.append(f"a bit's layers are too close to the thin/thick threshold (margin {margin:.2f})")
-    if share < (settings.open_share if bits is None else settings.min_share):
+    if share < (settings.open_share if open_raw else settings.min_share):  # a check vouches for the length
         reasons.append(f"profiles disagree on the length ({share:.0%} read {length} bits)")
     if open_raw and length < settings.open_raw_min_bits:
         reasons.append(f"{length} bits without a check is too short to trust")

@@ -175,13 +175,14 @@ def fit_colour_model(features: np.ndarray, lightness: np.ndarray, max_samples: i
 
 
 def colour_features(rgb: np.ndarray, light: np.ndarray, grey: bool, shading_px: float,
-                    mask: np.ndarray | None = None) -> np.ndarray:
+                    mask: np.ndarray | None = None, linear: bool = True) -> np.ndarray:
     """Per-pixel features for clustering (H×W×k float32).
 
     Every photo: lightness minus its local mean over ``shading_px`` within ``mask`` (slow
     shading removed; it carries the sharp detail where JPEG subsamples the chroma). Colour
     photos also: the chromaticities r = R/(R+G+B) and b = B/(R+G+B) of the linear-light
-    values, which shading (a common factor on R, G, B) leaves unchanged.
+    values, which shading (a common factor on R, G, B) leaves unchanged. ``linear`` False
+    takes them from the gamma-encoded values instead (where JPEG compression mixes colours).
     """
     size = int(max(3, round(shading_px)) | 1)
     if mask is None:
@@ -192,9 +193,12 @@ def colour_features(rgb: np.ndarray, light: np.ndarray, grey: bool, shading_px: 
         detail = (light - local) * m
     if grey:
         return detail[..., None]
-    linear = cv2.LUT(rgb, _LINEAR.reshape(1, 256))  # mixing happens in linear light
-    r, _, b = cv2.split(linear)
-    total = cv2.transform(linear, np.ones((1, 3), np.float32))
+    if linear:
+        values = cv2.LUT(rgb, _LINEAR.reshape(1, 256))  # rendering mixes in linear light
+    else:
+        values = rgb.astype(np.float32) * np.float32(1 / 255)
+    r, _, b = cv2.split(values)
+    total = cv2.transform(values, np.ones((1, 3), np.float32))
     scale = np.float32(100.0) / (total + np.float32(1e-2))
     return cv2.merge([cv2.multiply(r, scale), cv2.multiply(b, scale), detail.astype(np.float32)])
 
