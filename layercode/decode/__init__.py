@@ -50,6 +50,7 @@ class Settings:
     bias_threshold: bool = True       # remove the shift by moving the label threshold (else the thicknesses)
     per_edge: int = 16                # thickness samples per boundary piece
     delta: float = 0.35               # direction agreement of consecutive steps (paper's Δ)
+    level_bits: bool = True           # bits from thin/thick layer levels (False: each ratio, the paper's rule)
     min_paths: int = 64               # early termination: paths before the agreement check (K)
     agree: float = 0.8                # early termination: per-bit agreement
     max_paths: int = 400 
@@ -268,7 +269,7 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
                         np.bincount(bnd.segment, bnd.p[:, 0], bnd.segments)], 1) \
         / np.maximum(np.bincount(bnd.segment, minlength=bnd.segments), 1)[:, None]
     graph = walk.build_graph(edges, samples, centres=centres, slide_px=settings.slide_widths * width)
-    rule = walk.StepRule(log_m, log_n)
+    rule = walk.StepRule(log_m, log_n, levels=settings.level_bits)
     starts = walk.start_crossings(graph, rule)
     stages["starts"] = len(starts)
     max_pairs = total_bits(PayloadFormat(bits, check, ecc_symbols)) + 2 if bits is not None else 130

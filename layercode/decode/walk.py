@@ -19,6 +19,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from layercode import codec
+from layercode.decode.levels import two_levels
 from layercode.decode.ratios import Edges
 
 
@@ -124,10 +125,13 @@ def _add_slides(links, x, y, v, centres, slide_px: float, keep: int = 2) -> None
 
 @dataclass(frozen=True)
 class StepRule:
-    """The ratios a walk is read with, in natural-log units: log M (bit 1) and log N (marker)."""
+    """The ratios a walk is read with, in natural-log units: log M (bit 1) and log N (marker);
+    ``levels``: read the bits from thin/thick levels of the layers (True) or from each
+    neighbour ratio, the paper's rule (False)."""
 
     log_m: float
     log_n: float
+    levels: bool = False
 
     @property
     def marker_cut(self) -> float:
@@ -296,7 +300,10 @@ def strings_in_walk(graph: Graph, walk: tuple[int, ...], rule: "StepRule", windo
 
     Markers are layers thicker than √(M·N)·h, h being the local thin-layer level (the 25th
     percentile of the layer thicknesses within ``window`` layers, markers left out); the
-    walk's start region counts as a marker. Bits are the paper's rule: |log ratio| ≥ log M / 2.
+    walk's start region counts as a marker. Bits are the paper's rule, |log ratio| ≥ log M / 2,
+    or with ``rule.levels`` the level changes of the layers between the markers split into
+    thin and thick on a linear trend (:func:`layercode.decode.levels.two_levels`); the values
+    returned then carry each bit's level margin m as a ratio of (1 ± m)·log M/2.
 
     With ``pair_length`` (pair bits per string, known from a length hint) the markers are
     found as a matched pair instead: two layers exactly ``pair_length + 2`` layers apart that
@@ -321,9 +328,24 @@ def strings_in_walk(graph: Graph, walk: tuple[int, ...], rule: "StepRule", windo
 
     def emit(i, j):
         steps = s[i + 2: j]  # ratios between the non-marker layers i+1 … j-1
-        if len(steps) >= 2 and np.isfinite(steps).all():
+        if len(steps) < 2 or not np.isfinite(steps).all():
+            return
+        if not rule.levels:
             bits = "".join("1" if abs(v) >= mu / 2 else "0" for v in steps)
             out.append((walk[i + 1: j + 1], bits, tuple(float(v) for v in steps)))
+            return
+        layers = np.asarray(thick[i + 1: j], float)
+        if not np.isfinite(layers).all():
+            return
+        z, margin, contrast = two_levels(layers, 1)
+        if not np.isfinite(contrast):
+            return
+        # the bits' margins are handed on as ratios of the same margin: |v| = (1 ± m)·log M/2
+        change = z[1:] != z[:-1]
+        m = np.minimum(np.minimum(margin[:-1], margin[1:]), 1.0)
+        pseudo = (mu / 2) * (1 + np.where(change, m, -m)) * np.where(np.asarray(steps) < 0, -1.0, 1.0)
+        bits = "".join("1" if ch else "0" for ch in change)
+        out.append((walk[i + 1: j + 1], bits, tuple(float(v) for v in pseudo)))
 
     if pair_length is None:
         prev = -1  # the start region is the first marker

@@ -1,0 +1,55 @@
+"""Thin/thick level classification (layercode.decode.levels) against the paper's ratio rule."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from layercode import codec
+from layercode.decode.levels import two_levels
+
+BITS = "100110010010001101110010"
+
+
+def inner_units(bits: str) -> np.ndarray:
+    return np.array(codec.encode_units(bits)[1:-1])  # the layers between the two markers
+
+
+def pair_bits_from_levels(z: np.ndarray) -> str:
+    return "".join("1" if a != b else "0" for a, b in zip(z[:-1], z[1:]))
+
+
+def test_levels_on_a_drifting_width():
+    units = inner_units(BITS)
+    drift = np.exp(np.linspace(0.0, 0.6, len(units)))  # the face turns away: widths grow 1.8×
+    y = np.log(3.0 * units * drift)
+    z, margin, c = two_levels(y)
+    assert list(z) == [int(u > 1.5) for u in units]
+    assert abs(c - math.log(2)) < 0.05 and margin.min() > 0.8
+    assert codec.frame_from_pair_bits(pair_bits_from_levels(z)) == BITS
+
+
+def test_levels_survive_the_blur_that_flips_ratio_bits():
+    """Three thin layers where blur shrinks the middle one to 1.0 px and widens its
+    neighbours to 4.3 px (measured on an authors' JPEG): two ratio bits flip, no level does."""
+    units = inner_units(BITS)
+    widths = 3.2 * units
+    run = next(i for i in range(1, len(units) - 1) if units[i - 1] == units[i] == units[i + 1] == 1.0)
+    widths[run - 1], widths[run], widths[run + 1] = 4.3, 1.0, 4.3
+    y = np.log(widths)
+    ratio_bits = "".join("1" if abs(b - a) >= math.log(2) / 2 else "0" for a, b in zip(y[:-1], y[1:]))
+    assert codec.frame_from_pair_bits(ratio_bits) != BITS  # the paper's rule misreads
+    z, _, _ = two_levels(y)
+    assert codec.frame_from_pair_bits(pair_bits_from_levels(z)) == BITS
+
+
+def test_batch_equals_one_by_one_and_one_level_is_refused():
+    rng = np.random.default_rng(1)
+    rows = np.log(3.0 * np.stack([inner_units(BITS) * np.exp(rng.normal(0, 0.05, 27)) for _ in range(5)]))
+    z, margin, c = two_levels(rows)
+    for k in range(5):
+        zk, mk, ck = two_levels(rows[k])
+        assert (zk == z[k]).all() and np.allclose(mk, margin[k]) and math.isclose(ck, c[k])
+    _, _, flat = two_levels(np.log(np.full(20, 3.0)) + rng.normal(0, 0.01, 20))
+    assert not np.isfinite(flat)  # equal layers: no two levels
