@@ -181,3 +181,27 @@ def test_read_tag_keeps_the_refusal_when_the_scan_refuses_too():
     rgb = rng.integers(0, 255, (200, 200, 3), dtype=np.uint8)
     result = read_tag(photo_from_array(rgb, np.full((200, 200), 255, np.uint8)), "both")
     assert not result.found and result.reason and "scan" in result.stages
+
+
+def test_two_refused_readings_of_the_same_bits_are_taken_together(monkeypatch):
+    import layercode.decode.readers as readers
+    from layercode.decode.io import photo_from_array
+    from layercode.decode.result import DecodeResult
+
+    photo = photo_from_array(np.zeros((50, 50, 3), np.uint8))
+    broken = BITS[:-1] + ("1" if BITS[-1] == "0" else "0")  # the CRC no longer matches
+
+    def run(graph_bits, scan_bits, scan_margin):
+        monkeypatch.setattr(readers, "decode_image", lambda photo, **kw: DecodeResult(
+            False, bits=graph_bits, reason="graph refused (forced)", confidence=0.4))
+        monkeypatch.setattr(readers, "_scan", lambda photo, options: (None, {
+            "voted": scan_bits, "margin": scan_margin, "reason": "scan refused (forced)"}))
+        return readers.read_tag(photo, "both", bits=8, check="crc8")
+
+    agreed = run(BITS, BITS, 0.5)
+    assert agreed.found and agreed.id == ID and agreed.check == "ok"
+    assert agreed.stages["reader"] == "both agreeing"
+    assert not run(BITS, BITS, readers.AGREEING_MARGIN - 0.01).found  # the scan's vote too weak
+    assert not run(BITS, BITS[::-1], 0.5).found                        # they disagree
+    assert not run(broken, broken, 0.5).found                          # they agree on a failed check
+    assert not run("", "", 0.5).found

@@ -2,7 +2,9 @@
 
 ``both`` asks the profile reader (:mod:`layercode.decode.scan`) first — on the authors' JPEGs
 it reads about four times as many images as the graph decoder — and the graph decoder
-(:func:`layercode.decode.decode_image`) only where the profile reader abstains.
+(:func:`layercode.decode.decode_image`) only where the profile reader abstains. Where both
+abstain but their votes are the same bits (and the profile reader's weakest bit is not at
+the thin/thick threshold), the two independent readings are taken together as the answer.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from layercode.decode.result import DecodeResult
 
 READERS = ("both", "scan", "graph")
 DEFAULT_READER = "both"
+AGREEING_MARGIN = 0.2  # the profile reader's min bit margin for two refused readings to count
 
 
 def _scan(photo: Photo, options: dict) -> tuple[object, dict]:
@@ -60,4 +63,29 @@ def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeRes
     if result.found:
         stages["reader"] = "graph"
         stages["scan_reason"] = scan_stages.get("reason", "")
+    elif _agree(result, scan_stages):
+        payload = _payload(result.bits, options)
+        if payload is not None:
+            stages["reader"] = "both agreeing"
+            stages["graph_reason"] = result.reason
+            return replace(result, found=True, id=payload.id, check=payload.check, reason="",
+                           seconds=result.seconds + seconds, stages=stages)
     return replace(result, seconds=result.seconds + seconds, stages=stages)
+
+
+def _agree(result: DecodeResult, scan_stages: dict) -> bool:
+    return bool(result.bits) and result.bits == scan_stages.get("voted") \
+        and scan_stages.get("margin", 0.0) >= AGREEING_MARGIN
+
+
+def _payload(bits: str, options: dict):
+    """The payload of ``bits`` in the format the options ask for; None if the check fails."""
+    from layercode.payload import PayloadFormat, decode_payload, formats_for_length
+
+    check, ecc = options.get("check", "crc8"), options.get("ecc_symbols", 0)
+    fmt = PayloadFormat(bits=options["bits"], check=check, ecc_symbols=ecc) if options.get("bits") \
+        else formats_for_length(len(bits), check, ecc)
+    if fmt is None:
+        return None
+    payload = decode_payload(bits, fmt)
+    return None if payload.check == "failed" or payload.id is None else payload

@@ -607,7 +607,7 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
     passed, count, length, fmt, voted, agreement, exact, payload, margin = best
     share = count / all_sites
     stages.update(sites=count, exact=exact, agreement=round(agreement, 3), share=round(share, 3),
-                  margin=round(margin, 3))
+                  margin=round(margin, 3), voted=voted)  # the vote, kept when it is refused
     open_raw = bits is None and fmt.is_raw
     reasons = []
     if not passed:
