@@ -160,6 +160,17 @@ def formats_for_length(length: int, check: str = "crc8", ecc_symbols: int = 0) -
         return None
 
 
+def format_for(length: int, bits: int | None = None, check: str = "crc8",
+               ecc_symbols: int = 0) -> PayloadFormat | None:
+    """The format a framed string of ``length`` bits is read with: the hinted one (``bits``
+    ID bits) when its framed length is ``length``, without a hint the format of that length
+    (:func:`formats_for_length`); None when there is none."""
+    if bits is None:
+        return formats_for_length(length, check, ecc_symbols)
+    fmt = PayloadFormat(bits=bits, check=check, ecc_symbols=ecc_symbols)
+    return fmt if total_bits(fmt) == length else None
+
+
 def _symbols(bits: str, count: int) -> list[int]:
     bits = bits.rjust(4 * count, "0")
     return [int(bits[i : i + 4], 2) for i in range(0, len(bits), 4)]

@@ -162,6 +162,7 @@ def test_read_tag_asks_the_graph_decoder_only_where_the_scan_abstains(monkeypatc
     both = readers.read_tag(photo, "both", bits=8, check="crc8", keep_detail=True)
     assert both.found and both.id == ID and both.check == "ok"
     assert both.stages["reader"] == "scan" and len(calls) == 1  # the graph decoder was not asked
+    assert both.format == FMT.to_dict()
     lines = both.detail["profile_lines"]
     assert lines and all(line.shape[1] == 2 for line in lines)
     assert all((line >= 0).all() and (line < 380).all() for line in lines)  # photo pixels
@@ -201,6 +202,7 @@ def test_two_refused_readings_of_the_same_bits_are_taken_together(monkeypatch):
     agreed = run(BITS, BITS, 0.5)
     assert agreed.found and agreed.id == ID and agreed.check == "ok"
     assert agreed.stages["reader"] == "both agreeing"
+    assert agreed.format == FMT.to_dict()
     assert not run(BITS, BITS, readers.AGREEING_MARGIN - 0.01).found  # the scan's vote too weak
     assert not run(BITS, BITS[::-1], 0.5).found                        # they disagree
     assert not run(broken, broken, 0.5).found                          # they agree on a failed check

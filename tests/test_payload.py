@@ -89,3 +89,14 @@ def test_formats_for_length():
 def test_bad_formats(kwargs):
     with pytest.raises(LayerCodeError):
         PayloadFormat(**kwargs)
+
+
+def test_format_for_a_length_with_and_without_a_hint():
+    from layercode.payload import format_for
+
+    hinted = PayloadFormat(bits=24, check="crc8")
+    assert format_for(32, 24, "crc8") == hinted
+    assert format_for(31, 24, "crc8") is None          # the hint fixes the length
+    assert format_for(32, None, "crc8") == hinted        # without one the length gives the format
+    assert format_for(8, None, "crc8") is None           # no ID bits left beside the CRC
+    assert format_for(24, None, "none").is_raw

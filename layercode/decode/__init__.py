@@ -24,9 +24,9 @@ import numpy as np
 
 from layercode import codec
 from layercode.decode import ratios, regions, segment, walk
-from layercode.decode.io import MAX_PIXELS, Photo, photo_from_array, read_photo
+from layercode.decode.io import MAX_PIXELS, Photo, photo_from_array, read_photo, resize_by
 from layercode.decode.result import DecodeResult
-from layercode.payload import PayloadFormat, decode_payload, formats_for_length, total_bits
+from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
 __all__ = ["decode_image", "decode_file", "DecodeResult", "Settings", "read_photo", "photo_from_array"]
 
@@ -86,14 +86,6 @@ def _no_tag(reason: str, start: float, stages: dict, detail=None) -> DecodeResul
     return DecodeResult(False, reason=reason, seconds=time.perf_counter() - start, stages=stages, detail=detail)
 
 
-def _resize(array: np.ndarray, scale: float) -> np.ndarray:
-    if abs(scale - 1.0) < 1e-6:
-        return array
-    h, w = array.shape[:2]
-    size = (max(1, int(round(w * scale))), max(1, int(round(h * scale))))
-    return cv2.resize(array, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC)
-
-
 def _labels_at(photo: Photo, scale: float, model, background, width_px: float | None, box=None,
                linear: bool = True):
     """(mask, colour model, background, labels) of the photo (cropped to ``box`` = (x0, y0,
@@ -102,7 +94,7 @@ def _labels_at(photo: Photo, scale: float, model, background, width_px: float | 
     if box is not None:
         x0, y0, x1, y1 = box
         image = image[y0:y1, x0:x1]
-    image = _resize(image, scale)
+    image = resize_by(image, scale)
     rgb = image[..., :3]
     alpha = None if photo.alpha is None else image[..., 3].astype(np.float32) * np.float32(1 / 255)
     if alpha is None and background is None:
@@ -135,15 +127,8 @@ def _object_box(mask: np.ndarray, probe: float, shape: tuple[int, int], margin_p
 
 def _formats(bits: int | None, check: str, ecc_symbols: int):
     """(accept(length) predicate, format for a length) for a hint or an open length."""
-    if bits is not None:
-        fmt = PayloadFormat(bits=bits, check=check, ecc_symbols=ecc_symbols)
-        n = total_bits(fmt)
-        return (lambda L: L == n), (lambda L: fmt if L == n else None)
-
     def fmt_for(L: int):
-        if L < 4:
-            return None
-        return formats_for_length(L, check, ecc_symbols)
+        return None if L < 4 and bits is None else format_for(L, bits, check, ecc_symbols)
 
     return (lambda L: fmt_for(L) is not None), fmt_for
 

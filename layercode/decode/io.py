@@ -144,3 +144,16 @@ def _pil_to_array(img) -> np.ndarray:
     if mode in ("P", "PA"):
         return np.asarray(img.convert("RGBA"))
     return np.asarray(img.convert("RGB"))
+
+
+def resize_by(array: np.ndarray, scale: float, upscale: str = "cubic") -> np.ndarray:
+    """``array`` (H×W or H×W×C) resized by ``scale`` (area averaging down; ``upscale``
+    "cubic" or "linear" interpolation up); the array itself when ``scale`` is 1."""
+    import cv2
+
+    if abs(scale - 1.0) < 1e-6:
+        return array
+    h, w = array.shape[:2]
+    size = (max(1, int(round(w * scale))), max(1, int(round(h * scale))))
+    up = cv2.INTER_CUBIC if upscale == "cubic" else cv2.INTER_LINEAR
+    return cv2.resize(array, size, interpolation=cv2.INTER_AREA if scale < 1 else up)

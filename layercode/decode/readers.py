@@ -14,6 +14,7 @@ from dataclasses import replace
 from layercode.decode import decode_image
 from layercode.decode.io import Photo
 from layercode.decode.result import DecodeResult
+from layercode.payload import decode_payload, format_for
 
 READERS = ("both", "scan", "graph")
 DEFAULT_READER = "both"
@@ -28,11 +29,11 @@ def _scan(photo: Photo, options: dict) -> tuple[object, dict]:
     return scan_decode(photo, stages=stages, **scan_options), stages
 
 
-def _from_scan(scanned, stages: dict, seconds: float, extra: dict, keep_detail: bool) -> DecodeResult:
+def _from_scan(scanned, stages: dict, seconds: float, keep_detail: bool) -> DecodeResult:
     return DecodeResult(True, bits=scanned.bits, id=scanned.id, check=scanned.check,
                         confidence=scanned.confidence, paths=scanned.profiles, seconds=seconds,
-                        stages={**extra, "scan": {k: v for k, v in stages.items() if k != "seconds"},
-                                "reader": "scan"},
+                        format=scanned.format,
+                        stages={"scan": {k: v for k, v in stages.items() if k != "seconds"}, "reader": "scan"},
                         detail={"profile_lines": scanned.lines} if keep_detail else None)
 
 
@@ -52,7 +53,7 @@ def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeRes
         scanned, scan_stages = _scan(photo, options)
         seconds = scan_stages.get("seconds", 0.0)
         if scanned is not None:
-            return _from_scan(scanned, scan_stages, seconds, {}, keep)
+            return _from_scan(scanned, scan_stages, seconds, keep)
         if reader == "scan":
             return DecodeResult(False, reason=scan_stages.get("reason", "no tag found"), seconds=seconds,
                                 stages={"scan": scan_stages, "reader": "scan"})
@@ -64,28 +65,19 @@ def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeRes
         stages["reader"] = "graph"
         stages["scan_reason"] = scan_stages.get("reason", "")
     elif _agree(result, scan_stages):
-        payload = _payload(result.bits, options)
-        if payload is not None:
+        fmt = format_for(len(result.bits), options.get("bits"), options.get("check", "crc8"),
+                         options.get("ecc_symbols", 0))
+        payload = decode_payload(result.bits, fmt) if fmt is not None else None
+        if payload is not None and payload.check != "failed" and payload.id is not None:
             stages["reader"] = "both agreeing"
             stages["graph_reason"] = result.reason
             return replace(result, found=True, id=payload.id, check=payload.check, reason="",
-                           seconds=result.seconds + seconds, stages=stages)
+                           format=fmt.to_dict(), seconds=result.seconds + seconds, stages=stages)
     return replace(result, seconds=result.seconds + seconds, stages=stages)
 
 
 def _agree(result: DecodeResult, scan_stages: dict) -> bool:
+    """Both readers refused, but voted the same bits, the profile reader's weakest bit clear
+    of the thin/thick threshold."""
     return bool(result.bits) and result.bits == scan_stages.get("voted") \
         and scan_stages.get("margin", 0.0) >= AGREEING_MARGIN
-
-
-def _payload(bits: str, options: dict):
-    """The payload of ``bits`` in the format the options ask for; None if the check fails."""
-    from layercode.payload import PayloadFormat, decode_payload, formats_for_length
-
-    check, ecc = options.get("check", "crc8"), options.get("ecc_symbols", 0)
-    fmt = PayloadFormat(bits=options["bits"], check=check, ecc_symbols=ecc) if options.get("bits") \
-        else formats_for_length(len(bits), check, ecc)
-    if fmt is None:
-        return None
-    payload = decode_payload(bits, fmt)
-    return None if payload.check == "failed" or payload.id is None else payload

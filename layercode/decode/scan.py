@@ -32,13 +32,13 @@ import numpy as np
 
 from layercode import codec
 from layercode.decode import segment
-from layercode.decode.io import Photo, photo_from_array
+from layercode.decode.io import Photo, photo_from_array, resize_by
 from layercode.decode.levels import two_levels
-from layercode.payload import PayloadFormat, decode_payload, formats_for_length, total_bits
+from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
 __all__ = ["ScanSettings", "ScanResult", "Colours", "fit_colours", "stripe_width", "scan_decode", "stripe_value",
            "normal_field", "seed_points", "trace_profiles", "distinct_profiles", "level_profile", "run_lengths", "fit_log_m", "two_levels",
-           "marker_pairs", "read_levels", "strings_in_runs", "vote"]
+           "standing_out", "marker_pairs", "read_levels", "strings_in_runs", "vote"]
 
 
 @dataclass(frozen=True)
@@ -91,14 +91,7 @@ class ScanResult:
     seconds: float = 0.0
     stages: dict = field(default_factory=dict)
     lines: list = field(default_factory=list)  # photo-px polylines (n×2 x, y) of exact strings, ≤ 1 per site
-
-
-def _resize(array: np.ndarray, scale: float) -> np.ndarray:
-    if abs(scale - 1.0) < 1e-6:
-        return array
-    h, w = array.shape[:2]
-    size = (max(1, int(round(w * scale))), max(1, int(round(h * scale))))
-    return cv2.resize(array, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
+    format: dict = field(default_factory=dict)  # the payload format read (PayloadFormat.to_dict())
 
 
 @dataclass(frozen=True)
@@ -179,7 +172,7 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     h0, w0 = photo.rgb.shape[:2]
     image = photo.rgb if photo.alpha is None else photo.rgba
     probe = min(1.0, settings.probe_side_px / max(h0, w0))
-    small = _resize(image, probe)
+    small = resize_by(image, probe, "linear")
     alpha = None if photo.alpha is None else small[..., 3].astype(np.float32) / 255
     rgb = np.ascontiguousarray(small[..., :3])
     mask, background = _object(rgb, alpha, photo.grey)
@@ -202,7 +195,7 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     x0, y0 = max(0, int(xs.min() / probe) - pad), max(0, int(ys.min() / probe) - pad)
     x1, y1 = min(w0, int((xs.max() + 1) / probe) + pad), min(h0, int((ys.max() + 1) / probe) + pad)
     scale = min(settings.max_upscale, settings.target_width_px / width_full)
-    crop = _resize(image[y0:y1, x0:x1], scale)
+    crop = resize_by(image[y0:y1, x0:x1], scale, "linear")
     alpha = None if photo.alpha is None else crop[..., 3].astype(np.float32) / 255
     rgb = np.ascontiguousarray(crop[..., :3])
     mask, _ = _object(rgb, alpha, photo.grey, background)
@@ -394,29 +387,35 @@ def fit_log_m(abs_ratios: np.ndarray, log_n: float, iterations: int = 40) -> flo
     return None if best is None else best[1]
 
 
-def marker_pairs(lengths: np.ndarray, log_m: float, log_n: float, data_bits: int | None = None,
-                 local_runs: int = 4, loose: float = 0.25) -> list[tuple[int, int]]:
-    """Run indices (i, j) of the two markers bounding each candidate string of one profile.
-
-    A marker is a run thicker than √(M·N) × the local thin-layer level (25th percentile of
-    the runs within ± ``local_runs``); without a hint every two consecutive markers bound a
-    string. With ``data_bits`` (the framed length) the markers are matched in pairs exactly
-    ``data_bits`` + 4 runs apart, both ends at least ``cut − loose·log M`` above the level
-    and no marker between them.
-    """
-    n = len(lengths)
-    if n < max(6, local_runs + 2) or (data_bits is not None and n < data_bits + 5):
-        return []
-    logl = np.log(np.maximum(lengths, 1e-6))
-    pad = np.concatenate([logl[local_runs:0:-1], logl, logl[-2:-local_runs - 2:-1]])  # reflected ends
+def standing_out(logl: np.ndarray, local_runs: int = 4) -> np.ndarray:
+    """How far each run's log width stands above the local thin-layer level: the 25th
+    percentile of the runs within ± ``local_runs`` (ends reflected)."""
+    if len(logl) < local_runs + 2:
+        return np.zeros(len(logl))
+    pad = np.concatenate([logl[local_runs:0:-1], logl, logl[-2:-local_runs - 2:-1]])
     windows = np.lib.stride_tricks.sliding_window_view(pad, 2 * local_runs + 1)
-    level = np.partition(windows, local_runs // 2, axis=1)[:, local_runs // 2]  # 25th percentile
+    return logl - np.partition(windows, local_runs // 2, axis=1)[:, local_runs // 2]
+
+
+def marker_pairs(above: np.ndarray, log_m: float, log_n: float, data_bits: int | None = None,
+                 loose: float = 0.25) -> list[tuple[int, int]]:
+    """Run indices (i, j) of the two markers bounding each candidate string of one profile,
+    from ``above`` (:func:`standing_out`).
+
+    A marker is a run thicker than √(M·N) × the local thin-layer level; without a hint every
+    two consecutive markers bound a string. With ``data_bits`` (the framed length) the
+    markers are matched in pairs exactly ``data_bits`` + 4 runs apart, both ends at least
+    ``cut − loose·log M`` above the level and no marker between them.
+    """
+    n = len(above)
+    if n < 6 or (data_bits is not None and n < data_bits + 5):
+        return []
     cut = (log_m + log_n) / 2
-    marker = logl - level >= cut
+    marker = above >= cut
     if data_bits is None:
         at = np.nonzero(marker)[0]
         return [(int(i), int(j)) for i, j in zip(at[:-1], at[1:]) if j - i >= 6]
-    near = np.nonzero(logl - level >= cut - loose * log_m)[0]
+    near = np.nonzero(above >= cut - loose * log_m)[0]
     gap = data_bits + 4
     ok = np.zeros(n + gap + 1, bool)
     ok[near] = True
@@ -461,7 +460,7 @@ def strings_in_runs(lengths: np.ndarray, log_m: float, log_n: float, data_bits: 
     (:func:`marker_pairs`, then :func:`read_levels`)."""
     logl = np.log(np.maximum(np.asarray(lengths, np.float64), 1e-6))
     out = []
-    for i, j in marker_pairs(lengths, log_m, log_n, data_bits, local_runs, loose):
+    for i, j in marker_pairs(standing_out(logl, local_runs), log_m, log_n, data_bits, loose):
         got = read_levels(logl[None, i + 1:j], log_m, order)[0]
         if got is not None:
             out.append((got[0], i, got[1]))
@@ -469,27 +468,27 @@ def strings_in_runs(lengths: np.ndarray, log_m: float, log_n: float, data_bits: 
 
 
 def vote(strings: list[tuple]):
-    """Bitwise majority of equal-length strings ``(bits, site key, margin per bit)``, each
-    site weighted 1 in all.
+    """Bitwise majority of equal-length strings ``(bits, site key, margin per bit, …)``,
+    each site weighted 1 in all.
 
     Returns (bits, min agreement, sites, exact sites, min margin): the margin of a bit is
     the median of its level margins over the strings — a bit read near the level threshold
     everywhere is a systematic error that agreement cannot reveal."""
     weight: dict = {}
-    for _, key, _ in strings:
-        weight[key] = weight.get(key, 0) + 1
+    for string in strings:
+        weight[string[1]] = weight.get(string[1], 0) + 1
     length = len(strings[0][0])
     ones = np.zeros(length)
     total = 0.0
-    for bits, key, _ in strings:
-        w = 1.0 / weight[key]
-        ones += w * (np.frombuffer(bits.encode(), np.uint8) == ord("1"))
+    for string in strings:
+        w = 1.0 / weight[string[1]]
+        ones += w * (np.frombuffer(string[0].encode(), np.uint8) == ord("1"))
         total += w
     share = ones / total
     bits = "".join("1" if s > 0.5 else "0" for s in share)
     agreement = float(np.min(np.maximum(share, 1 - share)))
-    exact = len({key for b, key, _ in strings if b == bits})
-    margin = float(np.min(np.median(np.stack([m for _, _, m in strings]), axis=0)))
+    exact = len({string[1] for string in strings if string[0] == bits})
+    margin = float(np.min(np.median(np.stack([string[2] for string in strings]), axis=0)))
     return bits, agreement, len(weight), exact, margin
 
 
@@ -550,53 +549,49 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
     if bits is not None:
         want = total_bits(PayloadFormat(bits=bits, check=check, ecc_symbols=ecc_symbols))
     logs = [np.log(np.maximum(lengths, 1e-6)) for lengths, _ in runs]
+    shortest = 6 if want is None else want + 5  # fewer runs hold no string (of the hinted length)
+    above = [standing_out(logl, settings.local_runs) if len(logl) >= shortest else logl[:0] for logl in logs]
 
     def collect(data_bits):
         """Strings of the framed length ``data_bits`` (None: between consecutive markers),
-        grouped by length: (votes, where they were read)."""
+        grouped by length: [(bits, site key, margins, first and last sample, profile)]."""
         groups: dict[int, list] = {}
-        spans: dict[int, list] = {}
         by_length: dict[int, list] = {}  # layers between the markers → [(profile, i, j)], read in one batch
-        for p, (lengths, _) in enumerate(runs):
-            for i, j in marker_pairs(lengths, log_m, log_n, data_bits, settings.local_runs, settings.loose):
+        for p, a in enumerate(above):
+            for i, j in marker_pairs(a, log_m, log_n, data_bits, settings.loose):
                 by_length.setdefault(j - i - 1, []).append((p, i, j))
         for cands in by_length.values():
             block = np.stack([logs[p][i + 1:j] for p, i, j in cands])
             for (p, i, j), got in zip(cands, read_levels(block, log_m, settings.trend_order)):
                 if got is None or (data_bits is not None and len(got[0]) != data_bits):
                     continue
-                data, mags = got
                 centres, pts = runs[p][1], run_points[p]
-                x, y = pts[min(len(pts) - 1, int(round(centres[i])))]
-                key = (int(x // cell), int(y // cell))
-                groups.setdefault(len(data), []).append((data, key, mags))
-                spans.setdefault(len(data), []).append((data, key, int(round(centres[i])),
-                                                        min(len(pts) - 1, int(round(centres[j]))), pts))
-        return groups, spans
+                first, last = (min(len(pts) - 1, int(round(centres[k]))) for k in (i, j))
+                x, y = pts[first]
+                groups.setdefault(len(got[0]), []).append(
+                    (got[0], (int(x // cell), int(y // cell)), got[1], first, last, p))
+        return groups
 
-    groups, spans = collect(want)
+    groups = collect(want)
     if bits is None and groups:
         # the lengths proposed between consecutive markers, re-read with the markers matched
         # exactly that far apart (one noisy marker between them no longer splits the string)
-        proposed = [L for L in sorted(groups, key=lambda L: -len({k for _, k, _ in groups[L]}))
-                    if formats_for_length(L, check, ecc_symbols) is not None][:3]
+        proposed = [L for L in sorted(groups, key=lambda L: -len({g[1] for g in groups[L]}))
+                    if format_for(L, None, check, ecc_symbols) is not None][:3]
         for length in proposed:
-            exact_groups, exact_spans = collect(length)
-            if length in exact_groups and len(exact_groups[length]) >= len(groups[length]):
-                groups[length], spans[length] = exact_groups[length], exact_spans[length]
-    sites = {L: len({k for _, k, _ in g}) for L, g in groups.items()}
+            exact = collect(length).get(length, [])
+            if len(exact) >= len(groups[length]):
+                groups[length] = exact
+    sites = {L: len({g[1] for g in strings}) for L, strings in groups.items()}
     stages["lengths"] = dict(sorted(sites.items(), key=lambda kv: -kv[1])[:5])
     if not groups:
         return refuse("no complete string between two markers")
-    all_sites = len({k for g in groups.values() for _, k, _ in g})
+    all_sites = len({g[1] for strings in groups.values() for g in strings})
     best = None
-    def format_of(length):
-        return PayloadFormat(bits=bits, check=check, ecc_symbols=ecc_symbols) if bits is not None \
-            else formats_for_length(length, check, ecc_symbols)
-
-    readable = [L for L in sorted(groups, key=lambda L: -sites[L]) if format_of(L) is not None]
+    readable = [L for L in sorted(groups, key=lambda L: -sites[L])
+                if format_for(L, bits, check, ecc_symbols) is not None]
     for length in readable[:3]:
-        fmt = format_of(length)
+        fmt = format_for(length, bits, check, ecc_symbols)
         voted, agreement, count, exact, margin = vote(groups[length])
         payload = decode_payload(voted, fmt)
         cand = (payload.check != "failed", count, length, fmt, voted, agreement, exact, payload, margin)
@@ -629,12 +624,12 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
     confidence = agreement * min(1.0, 0.5 + margin) * (1 - 0.5 ** exact) * min(1.0, 1.5 * share)
     x0, y0 = stages["box"][:2]
     lines, seen = [], set()
-    for data, key, a, b, pts in spans[length]:
+    for data, key, _, a, b, p in groups[length]:
         if data == voted and key not in seen and len(lines) < 12:
             seen.add(key)
-            lines.append(pts[min(a, b):max(a, b) + 1] / np.float32(scale) + np.float32([x0, y0]))
+            lines.append(run_points[p][min(a, b):max(a, b) + 1] / np.float32(scale) + np.float32([x0, y0]))
     seconds = time.perf_counter() - start
     stages["seconds"] = seconds
     return ScanResult(bits=voted, id=payload.id, check=payload.check, confidence=round(confidence, 3),
                       profiles=count, exact=exact, lengths=dict(stages["lengths"]), M=math.exp(log_m),
-                      seconds=seconds, stages=stages, lines=lines)
+                      seconds=seconds, stages=stages, lines=lines, format=fmt.to_dict())
