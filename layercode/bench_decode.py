@@ -25,35 +25,23 @@ def truth_of(path: Path) -> int:
     return int(path.stem.split("_")[0])
 
 
-def run_set(files: list[Path], hint: bool, verbose: bool, reader: str = "both") -> dict:
-    import numpy as np
-
+def run_set(name: str, files: list[Path], hint: bool, verbose: bool, reader: str = "both"):
+    """A :class:`~layercode.benchstats.Tally` of ``reader`` on ``files``."""
+    from layercode.benchstats import Tally
     from layercode.decode import read_photo
     from layercode.decode.readers import read_tag
 
-    correct = misread = refused = candidate = 0
-    seconds = []
+    tally = Tally(name)
     for f in files:
         result = read_tag(read_photo(f), reader, bits=24 if hint else None, check="none")
-        seconds.append(result.seconds)
         expected = truth_of(f)
-        candidate += bool(result.bits) and result.bits == format(expected, "024b")
-        if not result.found:
-            refused += 1
-            verdict = "refused"
-        elif result.id == expected:
-            correct += 1
-            verdict = "ok"
-        else:
-            misread += 1
-            verdict = f"MISREAD {result.id}"
+        tally.add(result.found, result.id == expected, result.seconds,
+                  candidate_right=bool(result.bits) and result.bits == format(expected, "024b"))
         if verbose:
+            verdict = "refused" if not result.found else "ok" if result.id == expected else f"MISREAD {result.id}"
             print(f"  {f.name}: {verdict} conf {result.confidence:.2f} {result.seconds:.3f} s {result.reason}",
                   flush=True)
-    s = np.array(seconds) if seconds else np.zeros(1)
-    return {"images": len(files), "correct": correct, "misread": misread, "refused": refused,
-            "candidate_right": candidate,
-            "median_s": float(np.median(s)), "p95_s": float(np.percentile(s, 95))}
+    return tally
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -79,16 +67,17 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         folder, pattern = SETS[name]
         files = sorted((args.data / folder).glob(pattern))[:: max(1, args.step) if name == "jpeg" else 1][: args.limit]
-        stats = run_set(files, not args.no_hint, args.verbose, args.reader)
+        stats = run_set(name, files, not args.no_hint, args.verbose, args.reader).to_dict()
         for k in total:
             total[k] += stats[k]
         if args.json:
-            print(json.dumps({"set": name, **stats}))
+            print(json.dumps(stats))
         else:
             print(f"{name:>10}: {stats['images']:5d} images  correct {stats['correct']:5d}  "
                   f"misread {stats['misread']:4d}  refused {stats['refused']:5d}  "
                   f"best-candidate right {stats['candidate_right']:4d}  "
-                  f"median {stats['median_s']:.3f} s  p95 {stats['p95_s']:.3f} s", flush=True)
+                  f"median {stats['median_s']:.3f} s  p95 {stats['p95_s']:.3f} s  "
+                  f"(found {stats['median_found_s']:.3f} s, refused {stats['median_refused_s']:.3f} s)", flush=True)
     n = max(total["images"], 1)
     summary = (f"{'all':>10}: {total['images']:5d} images  correct {total['correct']:5d} "
                f"({100 * total['correct'] / n:.1f} %)  misread {total['misread']} "

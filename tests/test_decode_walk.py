@@ -83,12 +83,24 @@ def test_orientation_share_counts_strings_read_backwards():
     assert walk.orientation_share(["0110", "0110"], "0110", [1, 1]) == 1.0  # a palindrome reads both ways
 
 
+def test_orientation_share_leaves_out_strings_near_neither_reading():
+    bits = "110100"  # its reverse differs in all 6 bits: strings within 2 errors are near
+    misread = "011110"  # 3 bits from either reading
+    assert walk.orientation_share([bits, bits, misread], bits, [1, 1, 1]) == 1.0
+    assert walk.orientation_share([misread], bits, [1]) == 1.0
+    # a near palindrome (2 bits from its reverse): only exact readings tell the direction
+    near = "110100011"
+    back = near[::-1]
+    one_off = near[:-1] + ("0" if near[-1] == "1" else "1")
+    assert walk.orientation_share([near, near, back, one_off], near, [1, 1, 1, 1]) == 2 / 3
+
+
 def test_vote_reports_mixed_directions():
     log_m = math.log(2.0)
     forward = [walk.Path((i,), "01101", start=i, ratios=(0.0, 0.7, 0.7, 0.0, 0.7)) for i in (1, 2)]
-    # a string whose guards were both misread: "1 100 0" is taken as reversed → "001"
-    turned = walk.Path((3,), "11000", start=3, ratios=(0.7, 0.7, 0.0, 0.0, 0.0))
-    assert forward[0].data_bits == "110" and turned.data_bits == "001"
+    # a string whose guards were both misread: "1 110 0" is taken as reversed → "011"
+    turned = walk.Path((3,), "11100", start=3, ratios=(0.7, 0.7, 0.7, 0.0, 0.0))
+    assert forward[0].data_bits == "110" and turned.data_bits == "011"
     v = walk.vote(forward + [turned], log_m)
     assert v.bits == "110" and abs(v.orientation - 2 / 3) < 1e-9
     assert walk.vote(forward, log_m).orientation == 1.0

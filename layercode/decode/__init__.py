@@ -189,8 +189,10 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     clock.lap('boundary')
     if bnd.segments == 0:
         return _no_tag("no boundaries between black and white regions", start, stages)
+    relabel = settings.colour_bias and settings.bias_threshold  # these samples only measure the bias
     samples = regions.thickness_samples(reg.ids, bnd, max_len=5 * width, per_segment=settings.per_edge,
-                                        score=score if settings.subpixel else None, colour=reg.colour)
+                                        score=score if settings.subpixel else None, colour=reg.colour,
+                                        far=not relabel)
     if settings.colour_bias:
         delta, _ = ratios.colour_bias(samples, reg.colour, window=settings.bias_window,
                                       levels=settings.bias_levels)

@@ -158,13 +158,16 @@ def boundary(ids: np.ndarray, labels: np.ndarray, sigma: float, cell_px: float =
     return Boundary(p, q, ia, ib, normal, segment.astype(np.int64), ia[first], ib[first], seg_map)
 
 
-def _pair_index(bnd: Boundary, width: int) -> tuple[np.ndarray, np.ndarray]:
-    """Sorted keys of the boundary pairs (linear pixel indices, smaller first) and their pieces."""
-    lp = bnd.p[:, 0].astype(np.int64) * width + bnd.p[:, 1]
-    lq = bnd.q[:, 0].astype(np.int64) * width + bnd.q[:, 1]
-    key = np.minimum(lp, lq) * (1 << 32) + np.maximum(lp, lq)
-    order = np.argsort(key)
-    return key[order], bnd.segment[order]
+def _piece_maps(bnd: Boundary, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """(right, down): int32 H×W maps of the piece of the pair from each pixel to its right
+    (resp. lower) neighbour, −1 where that pair is no boundary pair."""
+    right = np.full(shape, -1, np.int32)
+    down = np.full(shape, -1, np.int32)
+    lo = np.minimum(bnd.p, bnd.q)
+    across = bnd.p[:, 0] == bnd.q[:, 0]
+    right[lo[across, 0], lo[across, 1]] = bnd.segment[across]
+    down[lo[~across, 0], lo[~across, 1]] = bnd.segment[~across]
+    return right, down
 
 
 def far_piece(bnd: Boundary, ids: np.ndarray, region: np.ndarray, nxt: np.ndarray, at: np.ndarray,
@@ -176,19 +179,19 @@ def far_piece(bnd: Boundary, ids: np.ndarray, region: np.ndarray, nxt: np.ndarra
     pixel is used if it joins the right two regions.
     """
     h, w = ids.shape
-    keys, pieces = bnd.__dict__.setdefault("_pairs", _pair_index(bnd, w))
+    right, down = bnd.__dict__.setdefault("_piece_maps", _piece_maps(bnd, (h, w)))
     n = len(region)
     out = np.full(n, -1, np.int64)
     at = np.clip(at, 0, [h - 1, w - 1])
     inside = np.clip(inside, 0, [h - 1, w - 1])
 
     def lookup(a, b, todo):
-        la = a[:, 0] * w + a[:, 1]
-        lb = b[:, 0] * w + b[:, 1]
-        k = np.minimum(la, lb) * (1 << 32) + np.maximum(la, lb)
-        pos = np.clip(np.searchsorted(keys, k), 0, max(len(keys) - 1, 0))
-        hit = todo & (len(keys) > 0) & (keys[pos] == k) if len(keys) else np.zeros(n, bool)
-        out[hit] = pieces[pos[hit]]
+        lo = np.minimum(a, b)
+        dy, dx = np.abs(a[:, 0] - b[:, 0]), np.abs(a[:, 1] - b[:, 1])
+        piece = np.where((dy == 0) & (dx == 1), right[lo[:, 0], lo[:, 1]],
+                         np.where((dy == 1) & (dx == 0), down[lo[:, 0], lo[:, 1]], -1))
+        hit = todo & (piece >= 0)
+        out[hit] = piece[hit]
 
     todo = ~censored
     lookup(inside, at, todo)
@@ -236,7 +239,7 @@ class Samples:
 def pick_per_group(group: np.ndarray, limit: int, seed: int = 0) -> np.ndarray:
     """Indices of at most ``limit`` random rows per value of ``group``."""
     rng = np.random.default_rng(seed)
-    order = np.lexsort((rng.random(len(group)), group))
+    order = np.argsort(group + rng.random(len(group)), kind="stable")  # by group, then at random
     sorted_key = group[order]
     starts = np.r_[0, np.nonzero(np.diff(sorted_key))[0] + 1]
     rank = np.arange(len(group)) - np.repeat(starts, np.diff(np.r_[starts, len(group)]))
@@ -311,9 +314,10 @@ def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.
 
 def thickness_samples(ids: np.ndarray, bnd: Boundary, max_len: float, per_segment: int = 32,
                       seed: int = 0, score: np.ndarray | None = None,
-                      colour: np.ndarray | None = None) -> Samples:
+                      colour: np.ndarray | None = None, far: bool = True) -> Samples:
     """Thickness of both regions at up to ``per_segment`` points of each boundary piece,
-    measured by marching along the normal (at most ``max_len`` px).
+    measured by marching along the normal (at most ``max_len`` px); ``far``: also find the
+    piece each march reached (else ``far_a``/``far_b`` are all −1).
 
     With the colour ``score`` field (float32 H×W, > 0 for white) and the regions' ``colour``
     the boundary points and the exits are placed sub-pixel at the score's zero crossings."""
@@ -333,6 +337,9 @@ def thickness_samples(ids: np.ndarray, bnd: Boundary, max_len: float, per_segmen
         point = (p[:, ::-1] + lam[:, None] * (q - p)[:, ::-1]).astype(np.float32)
     h_b, cens_b, next_b, at_b, in_b = march(ids, point, normal, ib, max_len, score=score, sign=sign_b)
     h_a, cens_a, next_a, at_a, in_a = march(ids, point, -normal, ia, max_len, score=score, sign=sign_a)
-    far_b = far_piece(bnd, ids, ib, next_b, at_b, in_b, cens_b)
-    far_a = far_piece(bnd, ids, ia, next_a, at_a, in_a, cens_a)
+    if far:
+        far_b = far_piece(bnd, ids, ib, next_b, at_b, in_b, cens_b)
+        far_a = far_piece(bnd, ids, ia, next_a, at_a, in_a, cens_a)
+    else:
+        far_a = far_b = np.full(len(seg), -1, np.int64)
     return Samples(seg, ia, ib, point, normal, h_a, h_b, cens_a, cens_b, far_a, far_b)

@@ -46,8 +46,9 @@ def estimate_background(rgb: np.ndarray) -> Background:
 
 
 def _distance(rgb: np.ndarray, colour) -> np.ndarray:
-    ref = np.asarray(colour, np.float32).round().astype(np.int16)
-    return np.abs(rgb.astype(np.int16) - ref).max(axis=2).astype(np.uint8)
+    ref = np.clip(np.asarray(colour, np.float32).round(), 0, 255).astype(np.uint8)
+    diff = cv2.absdiff(rgb, np.broadcast_to(ref, rgb.shape).copy())
+    return cv2.max(cv2.max(diff[..., 0], diff[..., 1]), diff[..., 2])
 
 
 def foreground_mask(rgb: np.ndarray, alpha: np.ndarray | None = None, erode_px: int = 1,

@@ -99,10 +99,12 @@ def build_graph(edges: Edges, samples, min_share: float = 0.2, min_count: int = 
 
 
 def _add_slides(links, x, y, v, centres, slide_px: float, keep: int = 2) -> None:
-    dead = np.array([d for d in range(len(x)) if d not in links], np.int64)
+    has_links = np.zeros(len(x), bool)
+    has_links[np.fromiter(links.keys(), np.int64, len(links))] = True
+    dead = np.nonzero(~has_links)[0]
     if dead.size == 0:
         return
-    c = np.repeat(centres, 2, axis=0)
+    cx, cy = centres[:, 0], centres[:, 1]
     order = np.argsort(x, kind="stable")
     bounds = np.searchsorted(x[order], np.arange(int(x.max(initial=0)) + 2))
     # every (dead end, crossing out of the region it entered) pair, region by region
@@ -111,9 +113,12 @@ def _add_slides(links, x, y, v, centres, slide_px: float, keep: int = 2) -> None
     d = np.repeat(dead, count)
     first = np.repeat(lo - np.r_[0, np.cumsum(count)[:-1]], count)
     out = order[np.arange(int(count.sum())) + first]
-    delta = c[out] - c[d]
-    ahead = (delta * v[d]).sum(1)
-    dist = np.hypot(delta[:, 0], delta[:, 1])
+    # the distance first (it rules out most pairs), on the few left the rest
+    dx, dy = cx[out >> 1] - cx[d >> 1], cy[out >> 1] - cy[d >> 1]
+    near = np.nonzero(dx * dx + dy * dy <= slide_px * slide_px * (1 + 1e-9))[0]
+    d, out, dx, dy = d[near], out[near], dx[near], dy[near]
+    ahead = dx * v[d, 0] + dy * v[d, 1]
+    dist = np.hypot(dx, dy)
     ok = ((out >> 1) != (d >> 1)) & (ahead >= 0) & (dist <= slide_px) & ((v[out] * v[d]).sum(1) >= 0.6)
     d, out, dist = d[ok], out[ok], dist[ok]
     pick = np.lexsort((dist, d))  # per dead end, nearest first (ties: crossing order)
@@ -509,18 +514,26 @@ def vote(paths: list[Path], log_m: float | None = None) -> Vote:
                 list(paths), orientation_share(strings, bits, start_weights(paths)))
 
 
-def orientation_share(strings: list[str], bits: str, weights: list[float]) -> float:
-    """Weighted share of the data strings that read ``bits`` in its own direction: nearer (in
-    Hamming distance) to ``bits`` than to ``bits`` reversed. Guard bits misread at both ends
-    turn a string round; a vote mixing both directions may have settled on the wrong one."""
+def orientation_share(strings: list[str], bits: str, weights: list[float], max_errors: int = 3) -> float:
+    """Weighted share, among the data strings that are a near reading of ``bits`` one way or
+    the other, of those that read it in its own direction. A string is a near reading of
+    ``bits`` (or of ``bits`` reversed) within ``max_errors`` bits and fewer than half the
+    distance between the two, so no string is near both. Guard bits misread at both ends turn
+    a string round; a vote mixing both directions may have settled on the wrong one. Strings
+    near neither (misread walks) say nothing about the direction: counted, they pulled the
+    share of clean renders down to 0.8. 1.0 when no string is near either."""
     back = bits[::-1]
     if back == bits:
         return 1.0
     w = np.asarray(weights, float)
     arr = np.array([[c == "1" for c in s] for s in strings], bool)
     fwd = np.array([c == "1" for c in bits], bool)
-    near = (arr != fwd).sum(1) < (arr != fwd[::-1]).sum(1)
-    return float(w[near].sum() / w.sum())
+    apart = int((fwd != fwd[::-1]).sum())
+    limit = min(max_errors, (apart - 1) // 2)
+    to_fwd, to_back = (arr != fwd).sum(1), (arr != fwd[::-1]).sum(1)
+    near_fwd, near_back = w[to_fwd <= limit].sum(), w[to_back <= limit].sum()
+    total = near_fwd + near_back
+    return float(near_fwd / total) if total > 0 else 1.0
 
 
 def length_counts(groups: dict[int, list[Path]]) -> Counter:

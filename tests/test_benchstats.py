@@ -1,0 +1,36 @@
+"""The benchmark tallies and the paper benchmark's per-set run."""
+
+from pathlib import Path
+
+import pytest
+
+from layercode.benchstats import Tally, percentile
+from layercode import bench_decode
+
+
+def test_tally_counts_outcomes_and_splits_the_times():
+    t = Tally("x")
+    t.add(True, True, 0.1, candidate_right=True)
+    t.add(True, False, 0.2)
+    t.add(False, False, 0.5, candidate_right=True)
+    t.add(False, False, 0.7)
+    d = t.to_dict()
+    assert (d["images"], d["correct"], d["misread"], d["refused"], d["candidate_right"]) == (4, 1, 1, 2, 2)
+    assert d["median_found_s"] in (0.1, 0.2) and d["median_refused_s"] in (0.5, 0.7)
+    assert d["p95_s"] == 0.7
+    assert "1 misread" in t.line() and "refused" in t.line()
+
+
+def test_percentile_of_nothing_is_nan():
+    assert percentile([], 50) != percentile([], 50)
+    assert percentile([3.0, 1.0, 2.0], 50) == 2.0
+
+
+def test_run_set_reads_an_authors_render():
+    folder = bench_decode.DATA / "renders" / "successful"
+    files = sorted(folder.glob("10104559_*.png"))
+    if not files:
+        pytest.skip(f"the authors' renders are absent ({folder})")
+    tally = bench_decode.run_set("successful", files, hint=True, verbose=False)
+    assert (tally.total, tally.read, tally.misread) == (1, 1, 0)
+    assert tally.candidate_right == 1 and len(tally.read_seconds) == 1
