@@ -426,7 +426,7 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
     between its markers and group the framed strings by data length (only lengths
     ``accept`` allows; ``pair_length`` when the length is known, see :func:`strings_in_walk`).
     A string seen before (same crossings) is not counted again; each start gets at most
-    ``max_tries`` walks. The walks are appended to ``taken_out`` when given.
+    ``max_tries`` walks. The distinct walks are appended to ``taken_out`` when given.
 
     Early termination: once ``min_paths`` strings of one length from ``min_starts`` distinct
     starts are in and every bit agrees at ``agree`` or more, stop. Returns (paths by length,
@@ -437,6 +437,7 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
     tries = {id(w): 0 for w in walks}
     groups: dict[int, list[Path]] = defaultdict(list)
     seen: set[tuple[int, ...]] = set()
+    walked: set[tuple[int, ...]] = set()
     examined = 0
     next_check = min_paths
     while walks and examined < max_paths:
@@ -449,6 +450,9 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
             if tries[id(w)] < max_tries:
                 alive.append(w)
             examined += 1
+            if taken in walked:
+                continue  # a random walk that repeats an earlier one holds no new string
+            walked.add(taken)
             if taken_out is not None:
                 taken_out.append(taken)
             for crossings, bits, values in strings_in_walk(graph, taken, rule, pair_length=pair_length):
