@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from layercode import codec
+from layercode.decode import scan
 from layercode.decode.scan import fit_log_m, run_lengths, scan_decode, strings_in_runs
 from layercode.payload import PayloadFormat, encode_payload
 
@@ -207,3 +208,188 @@ def test_two_refused_readings_of_the_same_bits_are_taken_together(monkeypatch):
     assert not run(BITS, BITS[::-1], 0.5).found                        # they disagree
     assert not run(broken, broken, 0.5).found                          # they agree on a failed check
     assert not run("", "", 0.5).found
+
+
+# --- the batched stages equal the one-profile definitions --------------------------------------------------------
+
+def reference_trace(value, mask, nx, ny, coherence, seeds, step_px, turn_cos, min_coherence=0.3):
+    """The streamline tracer as first written: every line at every step (dead ones masked),
+    one column per line, profiles cut out one seed at a time."""
+    h, w = value.shape
+    s = len(seeds)
+    max_steps = int(math.hypot(h, w) / step_px) + 1
+    x = np.concatenate([seeds[:, 0], seeds[:, 0]]).astype(np.float32)
+    y = np.concatenate([seeds[:, 1], seeds[:, 1]]).astype(np.float32)
+    xi, yi = x.astype(np.int32), y.astype(np.int32)
+    dx, dy = nx[yi, xi].copy(), ny[yi, xi].copy()
+    dx[s:] *= -1
+    dy[s:] *= -1
+    alive = np.ones(2 * s, bool)
+    values = np.full((max_steps, 2 * s), np.nan, np.float32)
+    xs, ys = np.zeros_like(values), np.zeros_like(values)
+    field = cv2.merge([nx, ny, (mask & (coherence >= min_coherence)).astype(np.float32)])
+    last = 0
+    for k in range(max_steps):
+        got = cv2.remap(field, x[None], y[None], cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)[0]
+        ex, ey = got[:, 0], got[:, 1]
+        dot = ex * dx + ey * dy
+        alive &= (got[:, 2] > 0.5) & (np.abs(dot) >= turn_cos)
+        if not alive.any():
+            break
+        sample = cv2.remap(value, x[None], y[None], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
+        values[k] = np.where(alive, sample, np.nan)
+        xs[k], ys[k] = x, y
+        last = k + 1
+        flip = np.where(dot < 0, np.float32(-1), np.float32(1))
+        dx, dy = ex * flip, ey * flip
+        x = x + np.float32(step_px) * dx * alive
+        y = y + np.float32(step_px) * dy * alive
+    values, xs, ys = values[:last], xs[:last], ys[:last]
+    profiles, points = [], []
+    for i in range(s):
+        nf = int(np.isfinite(values[:, i]).sum())
+        nb = int(np.isfinite(values[1:, s + i]).sum())
+        profiles.append(np.concatenate([values[1:, s + i][:nb][::-1], values[:nf, i]]))
+        px = np.concatenate([xs[1:, s + i][:nb][::-1], xs[:nf, i]])
+        py = np.concatenate([ys[1:, s + i][:nb][::-1], ys[:nf, i]])
+        points.append(np.stack([px, py], 1))
+    return profiles, points
+
+
+def reference_fit_log_m(abs_ratios, log_n, iterations=40):
+    """fit_log_m as first written: one start after the other."""
+    top = 0.85 * log_n
+    x = np.asarray(abs_ratios, np.float64)
+    x = x[x < top][:: max(1, len(x) // 6000)]
+    if len(x) < 30:
+        return None
+    best = None
+    for mu0 in (0.35, 0.6, 0.9, 1.2):
+        if mu0 >= top:
+            continue
+        mu, sd, w = mu0, 0.12, np.array([0.45, 0.45, 0.1])
+        for _ in range(iterations):
+            p0 = w[0] * 2 * np.exp(-0.5 * (x / sd) ** 2) / (sd * math.sqrt(2 * math.pi))
+            p1 = w[1] * np.exp(-0.5 * ((x - mu) / sd) ** 2) / (sd * math.sqrt(2 * math.pi))
+            p2 = np.full_like(x, w[2] / top)
+            tot = p0 + p1 + p2 + 1e-300
+            r0, r1, r2 = p0 / tot, p1 / tot, p2 / tot
+            w = np.array([r0.sum(), r1.sum(), r2.sum()]) / len(x)
+            w = np.maximum(w, 1e-3)
+            w /= w.sum()
+            mu = float(np.clip((r1 * x).sum() / (r1.sum() + 1e-12), 0.2, top))
+            var = ((r0 * x * x).sum() + (r1 * (x - mu) ** 2).sum()) / (r0.sum() + r1.sum() + 1e-12)
+            sd = float(np.clip(math.sqrt(var), 0.03, 0.5))
+        loglik = float(np.log(tot).sum())
+        if w[1] > 0.1 and mu > 2.0 * sd and (best is None or loglik > best[0]):
+            best = (loglik, mu)
+    return None if best is None else best[1]
+
+
+def ragged(rows):
+    """(values end to end, offsets) of a list of 1-D arrays."""
+    offsets = np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(np.int64)
+    return np.concatenate([np.asarray(r) for r in rows]), offsets
+
+
+@pytest.fixture(scope="module")
+def traced():
+    """Real inputs of the tracer (a bent, rotated synthetic disk) and both tracers' profiles."""
+    from layercode.decode.io import photo_from_array
+
+    rgb, alpha = stripes(codec.encode_units(BITS), angle_deg=-70.0, bend_px=25.0, hole=True)
+    value, mask, width, _, _ = scan.stripe_value(photo_from_array(rgb, alpha))
+    nx, ny, coh = scan.normal_field(value, mask, width)
+    seeds = scan.seed_points(mask, 300, border_px=1.0)
+    batched = scan.trace_streamlines(value, mask, nx, ny, coh, seeds, 1.0, 0.8)
+    return batched, reference_trace(value, mask, nx, ny, coh, seeds, 1.0, 0.8), width, (value, mask, nx, ny, coh, seeds)
+
+
+def test_trace_streamlines_equals_the_per_line_tracer(traced):
+    batched, (profiles, points), _, inputs = traced
+    assert len(batched) == len(profiles) > 100 and batched.sizes.max() > 50
+    got_p, got_q = batched.lists()
+    for a, b, c, d in zip(got_p, profiles, got_q, points):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(c, d)
+    # any turn allowed (the usable mask alone stops a line), 0.5 px steps, a few seeds
+    value, mask, nx, ny, coh, seeds = inputs
+    got_p, got_q = scan.trace_profiles(value, mask, nx, ny, coh, seeds[::9], 0.5, 0.0)
+    profiles, points = reference_trace(value, mask, nx, ny, coh, seeds[::9], 0.5, 0.0)
+    assert len(got_p) == len(profiles) and sum(map(len, got_p)) > sum(map(len, batched.lists()[0][::9]))
+    for a, b, c, d in zip(got_p, profiles, got_q, points):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(c, d)
+
+
+def test_distinct_streamlines_equals_distinct_profiles(traced):
+    batched, (profiles, points), _, _ = traced
+    keep_p, keep_q = scan.distinct_profiles(profiles, points, 1.0)
+    kept = scan.distinct_streamlines(batched, 1.0)
+    assert 0 < len(kept) == len(keep_p) < len(batched)  # some lines were traced twice
+    got_p, got_q = kept.lists()
+    for a, b, c, d in zip(got_p, keep_p, got_q, keep_q):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(c, d)
+    # the same line traced the other way (ends in one column), a one-sample line, an empty one
+    down = np.stack([np.full(30, 10.0), np.arange(10.0, 40.0)], 1).astype(np.float32)
+    lines = [down, down[::-1] + np.float32(0.3), down[:1], down[:0], down[::-1, ::-1]]
+    values = [np.arange(len(q), dtype=np.float32) for q in lines]
+    v, offsets = ragged(values)
+    pts = np.concatenate(lines).reshape(-1, 2)
+    kept = scan.distinct_streamlines(scan.Profiles(v, pts, offsets), 1.0)
+    keep_p, keep_q = scan.distinct_profiles(values, lines, 1.0)
+    assert len(kept) == len(keep_p) == 2
+    for a, b in zip(kept.lists()[1], keep_q):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_level_profiles_and_profile_runs_equal_the_one_profile_stages(traced):
+    batched, _, width, _ = traced
+    rng = np.random.default_rng(5)
+    rows = batched.lists()[0] + [np.zeros(0, np.float32), np.float32([0.2, 0.9]),  # too short to level
+                                 (rng.random(80) > 0.5).astype(np.float32)]         # speckle everywhere
+    values, offsets = ragged(rows)
+    speckled = 0
+    for window in (0, 3, int(round(5 * width))):
+        levelled = scan.level_profiles(values, offsets, window)
+        runs = scan.profile_runs(levelled, offsets, 1.0, 1.5)
+        assert len(runs) == len(rows)
+        for r, row in enumerate(rows):
+            one = scan.level_profile(row, window)
+            np.testing.assert_array_equal(levelled[offsets[r]:offsets[r + 1]], one)
+            lengths, centres = scan.run_lengths(one, 1.0, 1.5)
+            a, b = runs.offsets[r], runs.offsets[r + 1]
+            np.testing.assert_array_equal(runs.lengths[a:b], lengths)
+            np.testing.assert_array_equal(runs.centres[a:b], centres)
+            b_ = one > 0.5
+            speckled += len(np.nonzero(b_[1:] != b_[:-1])[0]) - 1 > len(lengths)
+    assert speckled > 3  # the sequential speckle merging was exercised
+
+
+def test_standing_out_and_marker_pairs_rows_equal_the_one_profile_stages():
+    rng = np.random.default_rng(2)
+    seq = np.log(np.array(codec.encode_units(BITS) * 3) * 5)
+    rows = [seq + rng.normal(0, 0.05, len(seq)) for _ in range(6)] + [seq[:5], seq[:9], seq[:0], seq[7:40]]
+    logl, offsets = ragged(rows)
+    log_m, log_n = math.log(2), math.log(4)
+    above = scan.standing_out_rows(logl, offsets, 4)
+    for r, row in enumerate(rows):
+        np.testing.assert_array_equal(above[offsets[r]:offsets[r + 1]], scan.standing_out(row, 4))
+    for data_bits in (None, len(BITS), 3):
+        rows_at, i, j = scan.marker_pairs_rows(above, offsets, log_m, log_n, data_bits)
+        expected = [(r, a, b) for r, row in enumerate(rows)
+                    for a, b in scan.marker_pairs(above[offsets[r]:offsets[r + 1]], log_m, log_n, data_bits)]
+        assert list(zip(rows_at.tolist(), i.tolist(), j.tolist())) == expected
+        assert data_bits == 3 or len(expected) >= 6
+
+
+def test_fit_log_m_equals_one_start_at_a_time():
+    rng = np.random.default_rng(4)
+    for n, m in ((9000, 2.0), (800, 3.0), (25000, 1.6)):
+        x = np.abs(np.concatenate([rng.normal(0, 0.1, n), rng.normal(math.log(m), 0.1, n), rng.random(n // 10)]))
+        rng.shuffle(x)
+        for iterations in (2, 5, 40):  # few iterations: every update still shows in log M
+            got = fit_log_m(x, math.log(4), iterations)
+            assert got is not None and got == reference_fit_log_m(x, math.log(4), iterations)
+    assert fit_log_m(np.abs(rng.normal(0, 0.1, 20)), math.log(4)) is None

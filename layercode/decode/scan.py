@@ -14,6 +14,10 @@ width drifts across a curved surface); the bits are the level changes. Classifyi
 rather than thresholding each neighbour ratio matters at 2–4 px layers: blur shrinks a thin
 layer between two thin layers of the other colour and widens its neighbours, which flips
 two ratio bits but leaves every layer on its side of the level threshold.
+All profiles go through each stage together, stored end to end with row offsets
+(:class:`Profiles`, :class:`Runs`); the one-profile functions (:func:`level_profile`,
+:func:`run_lengths`, :func:`standing_out`, :func:`marker_pairs`) define what each batched
+stage computes and are kept for tests and single strings.
 Strings of the same length vote bitwise, one vote per *site* (the cell of the string's start
 marker), so seeds on the same streamline do not count twice. :func:`scan_decode` abstains
 unless several sites agree exactly and every bit's levels stand clear of the threshold.
@@ -36,9 +40,11 @@ from layercode.decode.io import Photo, photo_from_array, resize_by
 from layercode.decode.levels import two_levels
 from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
-__all__ = ["ScanSettings", "ScanResult", "Colours", "fit_colours", "stripe_width", "scan_decode", "stripe_value",
-           "normal_field", "seed_points", "trace_profiles", "distinct_profiles", "level_profile", "run_lengths", "fit_log_m", "two_levels",
-           "standing_out", "marker_pairs", "read_levels", "strings_in_runs", "vote"]
+__all__ = ["ScanSettings", "ScanResult", "Colours", "Profiles", "Runs", "fit_colours", "stripe_width", "scan_decode",
+           "stripe_value", "normal_field", "seed_points", "trace_streamlines", "trace_profiles", "distinct_streamlines",
+           "distinct_profiles", "level_profiles", "level_profile", "profile_runs", "run_lengths", "fit_log_m",
+           "two_levels", "standing_out_rows", "standing_out", "marker_pairs_rows", "marker_pairs", "read_levels",
+           "strings_in_runs", "vote"]
 
 
 @dataclass(frozen=True)
@@ -234,63 +240,186 @@ def seed_points(mask: np.ndarray, count: int, border_px: float = 2.0) -> np.ndar
     return np.stack([xs * spacing + off, ys * spacing + off], 1).astype(np.float32)
 
 
-def trace_profiles(value, mask, nx, ny, coherence, seeds, step_px: float = 0.75, turn_cos: float = 0.8,
-                   min_coherence: float = 0.3, max_steps: int | None = None):
+@dataclass(frozen=True)
+class Profiles:
+    """Profiles stored end to end: profile ``i`` is ``values[offsets[i]:offsets[i + 1]]``
+    (float32, the stripe value sampled every ``step_px`` from one end of its line to the
+    other) and its samples' working-px (x, y) are the same rows of ``points`` (float32 n×2);
+    ``offsets`` int64 (profiles + 1,)."""
+
+    values: np.ndarray
+    points: np.ndarray
+    offsets: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.offsets) - 1
+
+    @property
+    def sizes(self) -> np.ndarray:
+        """Samples per profile (int64)."""
+        return np.diff(self.offsets)
+
+    def lists(self) -> tuple[list, list]:
+        """(values, points) as one array per profile."""
+        cut = self.offsets[1:-1]
+        return np.split(self.values, cut), np.split(self.points, cut)
+
+    def take(self, which: np.ndarray) -> "Profiles":
+        """The profiles ``which`` (indices), in that order."""
+        which = np.asarray(which, np.int64)
+        sizes = self.sizes[which]
+        index = _ragged_index(self.offsets[which], sizes)
+        return Profiles(self.values[index], self.points[index], _offsets(sizes))
+
+
+@dataclass(frozen=True)
+class Runs:
+    """Run lengths of several profiles end to end: row ``r`` has the runs
+    ``lengths[offsets[r]:offsets[r + 1]]`` (px, float64) with their centres (sample index
+    along the profile, float64) in the same places of ``centres``; ``offsets`` int64."""
+
+    lengths: np.ndarray
+    centres: np.ndarray
+    offsets: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.offsets) - 1
+
+    @property
+    def sizes(self) -> np.ndarray:
+        """Runs per row (int64)."""
+        return np.diff(self.offsets)
+
+    @staticmethod
+    def join(parts: list) -> "Runs":
+        """The rows of several :class:`Runs`, one after the other."""
+        return Runs(np.concatenate([r.lengths for r in parts]), np.concatenate([r.centres for r in parts]),
+                    _offsets(np.concatenate([r.sizes for r in parts])))
+
+
+def _offsets(sizes: np.ndarray) -> np.ndarray:
+    """Row offsets (int64, rows + 1) from row sizes."""
+    out = np.zeros(len(sizes) + 1, np.int64)
+    np.cumsum(sizes, out=out[1:])
+    return out
+
+
+def _ragged_index(starts: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """The indices ``starts[r] + 0 … sizes[r] − 1`` of every row ``r``, end to end (int64)."""
+    sizes = np.asarray(sizes, np.int64)
+    total = int(sizes.sum())
+    if total == 0:
+        return np.zeros(0, np.int64)
+    shift = np.asarray(starts, np.int64) - _offsets(sizes)[:-1]
+    return np.arange(total, dtype=np.int64) + np.repeat(shift, sizes)
+
+
+def _row_of(offsets: np.ndarray) -> np.ndarray:
+    """The row of every element of a ragged array (int64)."""
+    return np.repeat(np.arange(len(offsets) - 1, dtype=np.int64), np.diff(offsets))
+
+
+def trace_streamlines(value, mask, nx, ny, coherence, seeds, step_px: float = 0.75, turn_cos: float = 0.8,
+                      min_coherence: float = 0.3, max_steps: int | None = None) -> Profiles:
     """Streamlines along the normal from every seed, both ways, all seeds at once.
 
-    Returns (profiles, points): per seed the sampled ``value`` along its line (float32, in
-    steps of ``step_px``, from one end to the other) and the (x, y) of every sample. A line
-    stops at the mask edge, where the normal turns by more than acos(``turn_cos``) in one
-    step or where the stripes lose coherence.
+    Returns one profile per seed (:class:`Profiles`, possibly empty): the ``value``
+    sampled (bilinear) every ``step_px`` along the seed's line, from one end to the other,
+    and the (x, y) of every sample. A line stops at the mask edge, where the normal turns
+    by more than acos(``turn_cos``) in one step or where the stripes lose coherence
+    (``coherence`` < ``min_coherence``). ``nx``, ``ny``, ``coherence``: float32 H×W
+    (:func:`normal_field`); ``seeds`` (x, y) working px.
+
+    Each step gathers the field (nearest pixel) and the value only at the lines still
+    running; the samples are put in profile order once at the end.
     """
     h, w = value.shape
     s = len(seeds)
     if max_steps is None:
         max_steps = int(math.hypot(h, w) / step_px) + 1
-    x = np.concatenate([seeds[:, 0], seeds[:, 0]]).astype(np.float32)
+    if s == 0:
+        return Profiles(np.zeros(0, np.float32), np.zeros((0, 2), np.float32), np.zeros(1, np.int64))
+    x = np.concatenate([seeds[:, 0], seeds[:, 0]]).astype(np.float32)  # lines 0…s−1 forwards, s…2s−1 back
     y = np.concatenate([seeds[:, 1], seeds[:, 1]]).astype(np.float32)
     xi, yi = x.astype(np.int32), y.astype(np.int32)
-    dx = nx[yi, xi].copy()
-    dy = ny[yi, xi].copy()
+    dx, dy = nx[yi, xi].astype(np.float32), ny[yi, xi].astype(np.float32)
     dx[s:] *= -1
     dy[s:] *= -1
-    alive = np.ones(2 * s, bool)
-    values = np.full((max_steps, 2 * s), np.nan, np.float32)
-    xs = np.zeros((max_steps, 2 * s), np.float32)
-    ys = np.zeros((max_steps, 2 * s), np.float32)
-    # one nearest-neighbour gather of (nx, ny, usable) and one bilinear gather of the value per step
-    usable = (mask & (coherence >= min_coherence)).astype(np.float32)
-    field = cv2.merge([nx, ny, usable])
-    value = value.astype(np.float32)
-    last = 0
-    for k in range(max_steps):
+    line = np.arange(2 * s, dtype=np.int32)
+    usable = mask & (coherence >= min_coherence)
+    if turn_cos > 0:  # a zero normal where the field is not usable: |dot| = 0 < turn_cos stops the line
+        field = cv2.merge([np.where(usable, nx, 0).astype(np.float32), np.where(usable, ny, 0).astype(np.float32)])
+    else:
+        field = cv2.merge([nx, ny, usable.astype(np.float32)])
+    value = np.ascontiguousarray(value, np.float32)
+    step = np.float32(step_px)
+    got_lines, got_values, got_x, got_y = [], [], [], []
+    for _ in range(max_steps):
         got = cv2.remap(field, x[None], y[None], cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                        borderValue=(0, 0, 0))[0]
+                        borderValue=(0, 0, 0, 0))[0]
         ex, ey = got[:, 0], got[:, 1]
         dot = ex * dx + ey * dy
-        alive &= (got[:, 2] > 0.5) & (np.abs(dot) >= turn_cos)
-        if not alive.any():
-            break
-        sample = cv2.remap(value, x[None], y[None], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
-        values[k] = np.where(alive, sample, np.nan)
-        xs[k], ys[k] = x, y
-        last = k + 1
-        flip = np.where(dot < 0, np.float32(-1), np.float32(1))
+        keep = np.abs(dot) >= turn_cos
+        if turn_cos <= 0:
+            keep &= got[:, 2] > 0.5
+        if not keep.all():
+            line, x, y, ex, ey, dot = line[keep], x[keep], y[keep], ex[keep], ey[keep], dot[keep]
+            if not len(line):
+                break
+        got_lines.append(line)
+        got_values.append(cv2.remap(value, x[None], y[None], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0])
+        got_x.append(x)
+        got_y.append(y)
+        # the normal flipped to point ahead (sign: ±1, as |dot| ≥ turn_cos > 0 on every running line)
+        flip = np.sign(dot) if turn_cos > 0 else np.where(dot < 0, np.float32(-1), np.float32(1))
         dx, dy = ex * flip, ey * flip
-        x = x + np.float32(step_px) * dx * alive
-        y = y + np.float32(step_px) * dy * alive
-    values, xs, ys = values[:last], xs[:last], ys[:last]
-    profiles, points = [], []
-    for i in range(s):
-        fwd = values[:, i]
-        bwd = values[1:, s + i]
-        nf = int(np.isfinite(fwd).sum())
-        nb = int(np.isfinite(bwd).sum())
-        profiles.append(np.concatenate([bwd[:nb][::-1], fwd[:nf]]))
-        px = np.concatenate([xs[1:, s + i][:nb][::-1], xs[:nf, i]])
-        py = np.concatenate([ys[1:, s + i][:nb][::-1], ys[:nf, i]])
-        points.append(np.stack([px, py], 1))
-    return profiles, points
+        if step != 1:
+            x, y = x + step * dx, y + step * dy
+        else:
+            x, y = x + dx, y + dy
+    if not got_lines:
+        return Profiles(np.zeros(0, np.float32), np.zeros((0, 2), np.float32), np.zeros(s + 1, np.int64))
+    # step-major records → profile order; at step 0 the backward lines (the last ones) repeat the seed
+    n0 = int(np.searchsorted(got_lines[0], s))
+    lines = np.concatenate([got_lines[0][:n0]] + got_lines[1:])
+    k = np.repeat(np.arange(len(got_lines), dtype=np.int32), [n0] + [len(a) for a in got_lines[1:]])  # step
+    count = np.bincount(lines, minlength=2 * s)
+    forward, back = count[:s], count[s:]
+    offsets = _offsets(forward + back)
+    seed_at = (offsets[:-1] + back).astype(np.int32)  # where a profile's seed sample goes
+    k[lines >= s] *= -1  # the backward line runs towards the profile's start
+    where = np.concatenate([seed_at, seed_at])[lines] + k
+    values = np.empty(offsets[-1], np.float32)
+    values[where] = np.concatenate([got_values[0][:n0]] + got_values[1:])
+    xy = np.empty((len(where), 2), np.float32)
+    xy[:, 0] = np.concatenate([got_x[0][:n0]] + got_x[1:])
+    xy[:, 1] = np.concatenate([got_y[0][:n0]] + got_y[1:])
+    points = np.empty((offsets[-1], 2), np.float32)
+    points.view(np.int64)[where, 0] = xy.view(np.int64)[:, 0]  # (x, y) moved as one 8-byte item
+    return Profiles(values, points, offsets)
+
+
+def trace_profiles(value, mask, nx, ny, coherence, seeds, step_px: float = 0.75, turn_cos: float = 0.8,
+                   min_coherence: float = 0.3, max_steps: int | None = None):
+    """:func:`trace_streamlines` as lists: (profiles, points), per seed the sampled
+    ``value`` along its line (float32) and the (x, y) of every sample (n×2)."""
+    return trace_streamlines(value, mask, nx, ny, coherence, seeds, step_px, turn_cos, min_coherence,
+                             max_steps).lists()
+
+
+def distinct_streamlines(profiles: Profiles, tolerance_px: float) -> Profiles:
+    """:func:`distinct_profiles` on all profiles at once: the profiles of two or more
+    samples whose two ends (rounded to cells of 2 ``tolerance_px``, either way round) no
+    earlier profile had, in their order."""
+    ok = np.nonzero(profiles.sizes >= 2)[0]
+    a = np.round(profiles.points[profiles.offsets[ok]] / (2 * tolerance_px)).astype(int)
+    b = np.round(profiles.points[profiles.offsets[ok + 1] - 1] / (2 * tolerance_px)).astype(int)
+    swap = ((a[:, 0] > b[:, 0]) | ((a[:, 0] == b[:, 0]) & (a[:, 1] > b[:, 1])))[:, None]
+    key = np.concatenate([np.where(swap, b, a), np.where(swap, a, b)], 1)
+    if not len(key):
+        return profiles.take(ok)
+    _, first = np.unique(key, axis=0, return_index=True)
+    return profiles.take(ok[np.sort(first)])
 
 
 def distinct_profiles(profiles: list, points: list, tolerance_px: float) -> tuple[list, list]:
@@ -339,7 +468,37 @@ def run_lengths(profile: np.ndarray, step_px: float = 0.75, min_run_px: float = 
         return np.zeros(0), np.zeros(0)
     v0, v1 = profile[idx], profile[idx + 1]
     t = idx + (0.5 - v0) / (v1 - v0)
-    starts, ends = list(t[:-1]), list(t[1:])
+    starts, ends = _merge_speckle(list(t[:-1]), list(t[1:]), step_px, min_run_px)
+    return (ends - starts) * step_px, (starts + ends) / 2
+
+
+def level_profiles(values: np.ndarray, offsets: np.ndarray, window: int) -> np.ndarray:
+    """:func:`level_profile` of every profile at once (``values`` float32 end to end, rows
+    at ``offsets``; the result has the same rows).
+
+    Each row is padded with ``window`` copies of its first and last sample, so one running
+    maximum and minimum over all rows sees what the row alone would with replicated ends."""
+    values = np.asarray(values, np.float32)
+    sizes = np.diff(offsets)
+    if window < 1 or not len(values):
+        return values
+    padded = np.where(sizes > 0, sizes + 2 * window, 0)
+    pad_offsets = _offsets(padded)
+    local = np.arange(pad_offsets[-1], dtype=np.int64) - np.repeat(pad_offsets[:-1] + window, padded)
+    inside = (local >= 0) & (local < np.repeat(sizes, padded))
+    index = np.repeat(offsets[:-1], padded) + np.clip(local, 0, np.repeat(np.maximum(sizes - 1, 0), padded))
+    p = values[index][None]
+    kernel = np.ones((1, 2 * window + 1), np.uint8)
+    hi = cv2.dilate(p, kernel, borderType=cv2.BORDER_REPLICATE)[0][inside]
+    lo = cv2.erode(p, kernel, borderType=cv2.BORDER_REPLICATE)[0][inside]
+    out = values - (hi + lo) / 2 + np.float32(0.5)
+    short = np.repeat(sizes < 3, sizes)  # rows of fewer than 3 samples stay as they are
+    out[short] = values[short]
+    return out
+
+
+def _merge_speckle(starts: list, ends: list, step_px: float, min_run_px: float):
+    """The speckle merging of :func:`run_lengths` on one row's runs (lists of boundaries)."""
     while len(starts):
         lengths = (np.asarray(ends) - np.asarray(starts)) * step_px
         i = int(np.argmin(lengths))
@@ -351,39 +510,105 @@ def run_lengths(profile: np.ndarray, step_px: float = 0.75, min_run_px: float = 
         else:
             ends[i - 1] = ends[i + 1]
             del starts[i:i + 2], ends[i:i + 2]
-    starts, ends = np.asarray(starts), np.asarray(ends)
-    return (ends - starts) * step_px, (starts + ends) / 2
+    return np.asarray(starts, np.float64), np.asarray(ends, np.float64)
+
+
+def profile_runs(values: np.ndarray, offsets: np.ndarray, step_px: float = 0.75, min_run_px: float = 1.0) -> Runs:
+    """:func:`run_lengths` of every profile at once (``values`` end to end, rows at
+    ``offsets``): one :class:`Runs` row per profile.
+
+    Crossings and run lengths come from array operations on all rows; only the rows that
+    hold a run shorter than ``min_run_px`` go through the (sequential) speckle merging."""
+    values = np.asarray(values)
+    rows = len(offsets) - 1
+    if len(values) < 2:
+        return Runs(np.zeros(0), np.zeros(0), np.zeros(rows + 1, np.int64))
+    row = _row_of(offsets)
+    b = values > 0.5
+    idx = np.nonzero((b[1:] != b[:-1]) & (row[1:] == row[:-1]))[0]  # a boundary between idx and idx + 1
+    crow = row[idx]
+    v0, v1 = values[idx], values[idx + 1]
+    t = (idx - offsets[crow]) + (0.5 - v0) / (v1 - v0)  # sub-pixel boundary, samples from the row's start
+    pair = np.nonzero(crow[1:] == crow[:-1])[0]  # boundaries pair[k] and pair[k] + 1 bound a complete run
+    starts, ends = t[pair], t[pair + 1]
+    run_row = crow[pair]
+    lengths = (ends - starts) * step_px
+    sizes = np.bincount(run_row, minlength=rows)
+    bad = np.unique(run_row[lengths < min_run_px])
+    if len(bad):
+        run_offsets = _offsets(sizes)
+        merged = {}
+        for r in bad:
+            a, e = run_offsets[r], run_offsets[r + 1]
+            merged[r] = _merge_speckle(list(starts[a:e]), list(ends[a:e]), step_px, min_run_px)
+            sizes[r] = len(merged[r][0])
+        clean = ~np.isin(run_row, bad)
+        out_offsets = _offsets(sizes)
+        where = out_offsets[run_row[clean]] + (np.nonzero(clean)[0] - run_offsets[run_row[clean]])
+        new_starts, new_ends = np.empty(out_offsets[-1]), np.empty(out_offsets[-1])
+        new_starts[where], new_ends[where] = starts[clean], ends[clean]
+        for r, (s, e) in merged.items():
+            new_starts[out_offsets[r]:out_offsets[r + 1]] = s
+            new_ends[out_offsets[r]:out_offsets[r + 1]] = e
+        starts, ends = new_starts, new_ends
+        lengths = (ends - starts) * step_px
+    return Runs(lengths, (starts + ends) / 2, _offsets(sizes))
 
 
 def fit_log_m(abs_ratios: np.ndarray, log_n: float, iterations: int = 40) -> float | None:
     """log M from |log ratios| of neighbouring runs: EM of a half-normal at 0 plus a normal
-    at log M (one shared spread) plus uniform outliers on [0, 0.85 log N]; several starts,
-    no prior M. None with too few values or no second mode."""
+    at log M (one shared spread) plus uniform outliers on [0, 0.85 log N]; several starts
+    (run side by side, one row each), no prior M. None with too few values or no second mode."""
     top = 0.85 * log_n
     x = np.asarray(abs_ratios, np.float64)
     x = x[x < top][:: max(1, len(x) // 6000)]
-    if len(x) < 30:
+    starts = [mu0 for mu0 in (0.35, 0.6, 0.9, 1.2) if mu0 < top]
+    if len(x) < 30 or not starts:
         return None
+    k = len(starts)
+    root = math.sqrt(2 * math.pi)
+    mu = np.array(starts)[:, None]        # per start (k×1): the log M mode,
+    sd = np.full((k, 1), 0.12)            # the shared spread,
+    w = np.tile([0.45, 0.45, 0.1], (k, 1))  # and the weights of (0, log M, outliers)
+    p0, p1, tot, r2, tmp = (np.empty((k, len(x))) for _ in range(5))  # reused buffers: same values, fewer allocations
+    for _ in range(iterations):
+        np.divide(x, sd, out=p0)  # p0 = w0 · 2 · exp(−½ (x / sd)²) / (sd √(2π)), in place
+        np.square(p0, out=p0)
+        p0 *= -0.5
+        np.exp(p0, out=p0)
+        p0 *= w[:, 0:1] * 2
+        p0 /= sd * root
+        np.subtract(x, mu, out=p1)  # p1 = w1 · exp(−½ ((x − mu) / sd)²) / (sd √(2π))
+        p1 /= sd
+        np.square(p1, out=p1)
+        p1 *= -0.5
+        np.exp(p1, out=p1)
+        p1 *= w[:, 1:2]
+        p1 /= sd * root
+        p2 = w[:, 2:3] / top
+        np.add(p0, p1, out=tot)
+        tot += p2
+        tot += 1e-300
+        r0, r1 = np.divide(p0, tot, out=p0), np.divide(p1, tot, out=p1)
+        np.divide(p2, tot, out=r2)
+        s0, s1 = r0.sum(1), r1.sum(1)
+        w = np.stack([s0, s1, r2.sum(1)], 1) / len(x)
+        w = np.maximum(w, 1e-3)
+        w /= w.sum(1, keepdims=True)
+        mu = np.clip(np.multiply(r1, x, out=tmp).sum(1) / (s1 + 1e-12), 0.2, top)[:, None]
+        np.multiply(r0, x, out=tmp)
+        tmp *= x
+        spread = tmp.sum(1)  # Σ r0 x², then Σ r1 (x − mu)²
+        np.subtract(x, mu, out=tmp)
+        np.square(tmp, out=tmp)
+        tmp *= r1
+        var = (spread + tmp.sum(1)) / (s0 + s1 + 1e-12)
+        sd = np.clip(np.sqrt(var), 0.03, 0.5)[:, None]
+    loglik = np.log(tot).sum(1)
     best = None
-    for mu0 in (0.35, 0.6, 0.9, 1.2):
-        if mu0 >= top:
-            continue
-        mu, sd, w = mu0, 0.12, np.array([0.45, 0.45, 0.1])
-        for _ in range(iterations):
-            p0 = w[0] * 2 * np.exp(-0.5 * (x / sd) ** 2) / (sd * math.sqrt(2 * math.pi))
-            p1 = w[1] * np.exp(-0.5 * ((x - mu) / sd) ** 2) / (sd * math.sqrt(2 * math.pi))
-            p2 = np.full_like(x, w[2] / top)
-            tot = p0 + p1 + p2 + 1e-300
-            r0, r1, r2 = p0 / tot, p1 / tot, p2 / tot
-            w = np.array([r0.sum(), r1.sum(), r2.sum()]) / len(x)
-            w = np.maximum(w, 1e-3)
-            w /= w.sum()
-            mu = float(np.clip((r1 * x).sum() / (r1.sum() + 1e-12), 0.2, top))
-            var = ((r0 * x * x).sum() + (r1 * (x - mu) ** 2).sum()) / (r0.sum() + r1.sum() + 1e-12)
-            sd = float(np.clip(math.sqrt(var), 0.03, 0.5))
-        loglik = float(np.log(tot).sum())
-        if w[1] > 0.1 and mu > 2.0 * sd and (best is None or loglik > best[0]):
-            best = (loglik, mu)
+    for r in range(k):
+        if w[r, 1] > 0.1 and mu[r, 0] > 2.0 * sd[r, 0] and (best is None or loglik[r] > best[0]):
+            best = (float(loglik[r]), float(mu[r, 0]))
     return None if best is None else best[1]
 
 
@@ -423,6 +648,54 @@ def marker_pairs(above: np.ndarray, log_m: float, log_n: float, data_bits: int |
     i = near[(near + gap < n)]
     i = i[ok[i + gap] & (strong[np.minimum(i + gap - 1, n - 1)] == strong[i])]
     return [(int(a), int(a + gap)) for a in i]
+
+
+def standing_out_rows(logl: np.ndarray, offsets: np.ndarray, local_runs: int = 4) -> np.ndarray:
+    """:func:`standing_out` of every row at once (``logl`` end to end, rows at
+    ``offsets``; the result has the same rows, 0 on rows of fewer than ``local_runs`` + 2)."""
+    logl = np.asarray(logl, np.float64)
+    sizes = np.diff(offsets)
+    out = np.zeros(len(logl))
+    long = np.repeat(sizes >= local_runs + 2, sizes)
+    at = np.nonzero(long)[0]
+    if not len(at):
+        return out
+    row = _row_of(offsets)[at]
+    start, n = offsets[row], sizes[row]
+    local = (at - start)[:, None] + np.arange(-local_runs, local_runs + 1)
+    local = np.abs(local)  # ends reflected without repeating the end run
+    local = np.where(local > n[:, None] - 1, 2 * (n[:, None] - 1) - local, local)
+    windows = logl[start[:, None] + local]
+    out[at] = logl[at] - np.partition(windows, local_runs // 2, axis=1)[:, local_runs // 2]
+    return out
+
+
+def marker_pairs_rows(above: np.ndarray, offsets: np.ndarray, log_m: float, log_n: float,
+                      data_bits: int | None = None, loose: float = 0.25):
+    """:func:`marker_pairs` of every row at once (``above`` end to end, rows at ``offsets``):
+    (row, i, j) int64 arrays, ordered by row and then i, with i and j run indices within the row."""
+    above = np.asarray(above)
+    sizes = np.diff(offsets)
+    row = _row_of(offsets)
+    n = sizes[row]
+    fits = (n >= 6) if data_bits is None else (n >= 6) & (n >= data_bits + 5)
+    cut = (log_m + log_n) / 2
+    marker = (above >= cut) & fits
+    if data_bits is None:
+        at = np.nonzero(marker)[0]
+        ok = (row[at[1:]] == row[at[:-1]]) & (at[1:] - at[:-1] >= 6)
+        i, j = at[:-1][ok], at[1:][ok]
+    else:
+        near = (above >= cut - loose * log_m) & fits
+        gap = data_bits + 4
+        strong = np.cumsum(marker)
+        i = np.nonzero(near)[0]
+        i = i[(i - offsets[row[i]] + gap) < n[i]]
+        j = i + gap
+        i = i[near[j] & (strong[j - 1] == strong[i])]
+        j = i + gap
+    r = row[i]
+    return r, i - offsets[r], j - offsets[r]
 
 
 def read_levels(logl: np.ndarray, log_m: float, order: int = 1) -> list:
@@ -520,21 +793,23 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
     seeds = seed_points(mask, settings.seeds, border_px=1.0)
     if len(seeds) < settings.min_sites:
         return refuse("the object is too small")
-    profiles, points = trace_profiles(value, mask, nx, ny, coh, seeds, settings.step_px, settings.turn_cos)
-    profiles, points = distinct_profiles(profiles, points, settings.step_px)
+    traced = trace_streamlines(value, mask, nx, ny, coh, seeds, settings.step_px, settings.turn_cos)
+    profiles = distinct_streamlines(traced, settings.step_px)
     stages["profiles"] = len(profiles)
-    runs, run_points = [], []
-    for widths in settings.level_windows:
-        window = int(round(widths * width / settings.step_px))
-        runs += [run_lengths(level_profile(p, window), settings.step_px, settings.min_run_px) for p in profiles]
-        run_points += points
+    # one row of runs per (level window, profile), the windows one after the other
+    per_window = [profile_runs(level_profiles(profiles.values, profiles.offsets,
+                                              int(round(widths * width / settings.step_px))),
+                               profiles.offsets, settings.step_px, settings.min_run_px)
+                  for widths in settings.level_windows]
+    runs = Runs.join(per_window)
     stages["seeds"] = len(seeds)
     log_n = math.log(N)
     if M is None:
-        ratios = [np.abs(np.diff(np.log(r))) for r, _ in runs if len(r) >= 2]
-        if not ratios:
+        run_row = _row_of(runs.offsets)
+        ratios = np.abs(np.diff(np.log(runs.lengths)))[run_row[1:] == run_row[:-1]]  # neighbours in one row
+        if not len(ratios):
             return refuse("no stripes crossed by the profiles")
-        log_m = fit_log_m(np.concatenate(ratios), log_n)
+        log_m = fit_log_m(ratios, log_n)
         if log_m is None:
             return refuse("no two thickness ratios (0 and log M) in the profiles")
     else:
@@ -548,25 +823,31 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
     want = None
     if bits is not None:
         want = total_bits(PayloadFormat(bits=bits, check=check, ecc_symbols=ecc_symbols))
-    logs = [np.log(np.maximum(lengths, 1e-6)) for lengths, _ in runs]
-    shortest = 6 if want is None else want + 5  # fewer runs hold no string (of the hinted length)
-    above = [standing_out(logl, settings.local_runs) if len(logl) >= shortest else logl[:0] for logl in logs]
+    logs = np.log(np.maximum(runs.lengths, 1e-6))
+    above = standing_out_rows(logs, runs.offsets, settings.local_runs)
+
+    def points_of(row: int) -> np.ndarray:
+        """The samples (x, y) of the profile that run row ``row`` was read from."""
+        p = row % len(profiles)
+        return profiles.points[profiles.offsets[p]:profiles.offsets[p + 1]]
 
     def collect(data_bits):
         """Strings of the framed length ``data_bits`` (None: between consecutive markers),
-        grouped by length: [(bits, site key, margins, first and last sample, profile)]."""
+        grouped by length: [(bits, site key, margins, first and last sample, run row)]."""
         groups: dict[int, list] = {}
-        by_length: dict[int, list] = {}  # layers between the markers → [(profile, i, j)], read in one batch
-        for p, a in enumerate(above):
-            for i, j in marker_pairs(a, log_m, log_n, data_bits, settings.loose):
-                by_length.setdefault(j - i - 1, []).append((p, i, j))
-        for cands in by_length.values():
-            block = np.stack([logs[p][i + 1:j] for p, i, j in cands])
-            for (p, i, j), got in zip(cands, read_levels(block, log_m, settings.trend_order)):
+        rows, first_run, last_run = marker_pairs_rows(above, runs.offsets, log_m, log_n, data_bits, settings.loose)
+        layers = last_run - first_run - 1
+        found, seen_at = np.unique(layers, return_index=True)
+        for n in found[np.argsort(seen_at)]:  # the lengths in the order first met, as one batch each
+            pick = np.nonzero(layers == n)[0]
+            starts = runs.offsets[rows[pick]] + first_run[pick] + 1
+            block = logs[starts[:, None] + np.arange(n)]
+            for k, got in zip(pick, read_levels(block, log_m, settings.trend_order)):
                 if got is None or (data_bits is not None and len(got[0]) != data_bits):
                     continue
-                centres, pts = runs[p][1], run_points[p]
-                first, last = (min(len(pts) - 1, int(round(centres[k]))) for k in (i, j))
+                p, i, j = int(rows[k]), int(first_run[k]), int(last_run[k])
+                centres, pts = runs.centres[runs.offsets[p]:runs.offsets[p + 1]], points_of(p)
+                first, last = (min(len(pts) - 1, int(round(centres[q]))) for q in (i, j))
                 x, y = pts[first]
                 groups.setdefault(len(got[0]), []).append(
                     (got[0], (int(x // cell), int(y // cell)), got[1], first, last, p))
@@ -627,7 +908,7 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
     for data, key, _, a, b, p in groups[length]:
         if data == voted and key not in seen and len(lines) < 12:
             seen.add(key)
-            lines.append(run_points[p][min(a, b):max(a, b) + 1] / np.float32(scale) + np.float32([x0, y0]))
+            lines.append(points_of(p)[min(a, b):max(a, b) + 1] / np.float32(scale) + np.float32([x0, y0]))
     seconds = time.perf_counter() - start
     stages["seconds"] = seconds
     return ScanResult(bits=voted, id=payload.id, check=payload.check, confidence=round(confidence, 3),
