@@ -210,7 +210,7 @@ def test_two_refused_readings_of_the_same_bits_are_taken_together(monkeypatch):
     assert not run("", "", 0.5).found
 
 
-# --- the batched stages equal the one-profile definitions --------------------------------------------------------
+# --- the batched stages equal the first, one-profile code --------------------------------------------------------
 
 def reference_trace(value, mask, nx, ny, coherence, seeds, step_px, turn_cos, min_coherence=0.3):
     """The streamline tracer as first written: every line at every step (dead ones masked),
@@ -286,6 +286,88 @@ def reference_fit_log_m(abs_ratios, log_n, iterations=40):
     return None if best is None else best[1]
 
 
+def reference_distinct_profiles(profiles, points, tolerance_px):
+    """distinct_profiles as first written: one profile after the other, a set of end cells."""
+    seen = set()
+    keep_p, keep_q = [], []
+    for prof, pts in zip(profiles, points):
+        if len(pts) < 2:
+            continue
+        a = tuple(np.round(pts[0] / (2 * tolerance_px)).astype(int))
+        b = tuple(np.round(pts[-1] / (2 * tolerance_px)).astype(int))
+        key = (a, b) if a <= b else (b, a)
+        if key in seen:
+            continue
+        seen.add(key)
+        keep_p.append(prof)
+        keep_q.append(pts)
+    return keep_p, keep_q
+
+
+def reference_level_profile(profile, window):
+    """level_profile as first written: one running max/min per profile."""
+    if window < 1 or len(profile) < 3:
+        return profile
+    p = np.ascontiguousarray(profile, np.float32)[None]
+    kernel = np.ones((1, 2 * window + 1), np.uint8)
+    hi = cv2.dilate(p, kernel, borderType=cv2.BORDER_REPLICATE)[0]
+    lo = cv2.erode(p, kernel, borderType=cv2.BORDER_REPLICATE)[0]
+    return profile - (hi + lo) / 2 + np.float32(0.5)
+
+
+def reference_run_lengths(profile, step_px, min_run_px):
+    """run_lengths as first written: crossings of one profile, the shortest run merged first."""
+    b = profile > 0.5
+    idx = np.nonzero(b[1:] != b[:-1])[0]
+    if len(idx) < 2:
+        return np.zeros(0), np.zeros(0)
+    v0, v1 = profile[idx], profile[idx + 1]
+    t = idx + (0.5 - v0) / (v1 - v0)
+    starts, ends = list(t[:-1]), list(t[1:])
+    while len(starts):
+        lengths = (np.asarray(ends) - np.asarray(starts)) * step_px
+        i = int(np.argmin(lengths))
+        if lengths[i] >= min_run_px:
+            break
+        if i == 0 or i == len(starts) - 1:
+            j0, j1 = (0, 2) if i == 0 else (i - 1, i + 1)
+            del starts[j0:j1], ends[j0:j1]
+        else:
+            ends[i - 1] = ends[i + 1]
+            del starts[i:i + 2], ends[i:i + 2]
+    starts, ends = np.asarray(starts, np.float64), np.asarray(ends, np.float64)
+    return (ends - starts) * step_px, (starts + ends) / 2
+
+
+def reference_standing_out(logl, local_runs):
+    """standing_out as first written: reflected padding and a sliding window per profile."""
+    if len(logl) < local_runs + 2:
+        return np.zeros(len(logl))
+    pad = np.concatenate([logl[local_runs:0:-1], logl, logl[-2:-local_runs - 2:-1]])
+    windows = np.lib.stride_tricks.sliding_window_view(pad, 2 * local_runs + 1)
+    return logl - np.partition(windows, local_runs // 2, axis=1)[:, local_runs // 2]
+
+
+def reference_marker_pairs(above, log_m, log_n, data_bits=None, loose=0.25):
+    """marker_pairs as first written, one profile."""
+    n = len(above)
+    if n < 6 or (data_bits is not None and n < data_bits + 5):
+        return []
+    cut = (log_m + log_n) / 2
+    marker = above >= cut
+    if data_bits is None:
+        at = np.nonzero(marker)[0]
+        return [(int(i), int(j)) for i, j in zip(at[:-1], at[1:]) if j - i >= 6]
+    near = np.nonzero(above >= cut - loose * log_m)[0]
+    gap = data_bits + 4
+    ok = np.zeros(n + gap + 1, bool)
+    ok[near] = True
+    strong = np.cumsum(marker)
+    i = near[(near + gap < n)]
+    i = i[ok[i + gap] & (strong[np.minimum(i + gap - 1, n - 1)] == strong[i])]
+    return [(int(a), int(a + gap)) for a in i]
+
+
 def ragged(rows):
     """(values end to end, offsets) of a list of 1-D arrays."""
     offsets = np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(np.int64)
@@ -324,8 +406,10 @@ def test_trace_streamlines_equals_the_per_line_tracer(traced):
 
 def test_distinct_streamlines_equals_distinct_profiles(traced):
     batched, (profiles, points), _, _ = traced
-    keep_p, keep_q = scan.distinct_profiles(profiles, points, 1.0)
+    keep_p, keep_q = reference_distinct_profiles(profiles, points, 1.0)
     kept = scan.distinct_streamlines(batched, 1.0)
+    listed = scan.distinct_profiles(profiles, points, 1.0)  # the list API
+    assert len(listed[0]) == len(keep_p) and all(np.array_equal(a, b) for a, b in zip(listed[1], keep_q))
     assert 0 < len(kept) == len(keep_p) < len(batched)  # some lines were traced twice
     got_p, got_q = kept.lists()
     for a, b, c, d in zip(got_p, keep_p, got_q, keep_q):
@@ -338,7 +422,7 @@ def test_distinct_streamlines_equals_distinct_profiles(traced):
     v, offsets = ragged(values)
     pts = np.concatenate(lines).reshape(-1, 2)
     kept = scan.distinct_streamlines(scan.Profiles(v, pts, offsets), 1.0)
-    keep_p, keep_q = scan.distinct_profiles(values, lines, 1.0)
+    keep_p, keep_q = reference_distinct_profiles(values, lines, 1.0)
     assert len(kept) == len(keep_p) == 2
     for a, b in zip(kept.lists()[1], keep_q):
         np.testing.assert_array_equal(a, b)
@@ -356,9 +440,12 @@ def test_level_profiles_and_profile_runs_equal_the_one_profile_stages(traced):
         runs = scan.profile_runs(levelled, offsets, 1.0, 1.5)
         assert len(runs) == len(rows)
         for r, row in enumerate(rows):
-            one = scan.level_profile(row, window)
+            one = reference_level_profile(row, window)
             np.testing.assert_array_equal(levelled[offsets[r]:offsets[r + 1]], one)
-            lengths, centres = scan.run_lengths(one, 1.0, 1.5)
+            np.testing.assert_array_equal(scan.level_profile(row, window), one)  # the one-profile API
+            lengths, centres = reference_run_lengths(one, 1.0, 1.5)
+            for got, want in zip(scan.run_lengths(one, 1.0, 1.5), (lengths, centres)):
+                np.testing.assert_array_equal(got, want)
             a, b = runs.offsets[r], runs.offsets[r + 1]
             np.testing.assert_array_equal(runs.lengths[a:b], lengths)
             np.testing.assert_array_equal(runs.centres[a:b], centres)
@@ -375,12 +462,16 @@ def test_standing_out_and_marker_pairs_rows_equal_the_one_profile_stages():
     log_m, log_n = math.log(2), math.log(4)
     above = scan.standing_out_rows(logl, offsets, 4)
     for r, row in enumerate(rows):
-        np.testing.assert_array_equal(above[offsets[r]:offsets[r + 1]], scan.standing_out(row, 4))
+        np.testing.assert_array_equal(above[offsets[r]:offsets[r + 1]], reference_standing_out(row, 4))
+        np.testing.assert_array_equal(scan.standing_out(row, 4), reference_standing_out(row, 4))
     for data_bits in (None, len(BITS), 3):
         rows_at, i, j = scan.marker_pairs_rows(above, offsets, log_m, log_n, data_bits)
         expected = [(r, a, b) for r, row in enumerate(rows)
-                    for a, b in scan.marker_pairs(above[offsets[r]:offsets[r + 1]], log_m, log_n, data_bits)]
+                    for a, b in reference_marker_pairs(above[offsets[r]:offsets[r + 1]], log_m, log_n, data_bits)]
         assert list(zip(rows_at.tolist(), i.tolist(), j.tolist())) == expected
+        for r, row in enumerate(rows):
+            one = above[offsets[r]:offsets[r + 1]]
+            assert scan.marker_pairs(one, log_m, log_n, data_bits) == reference_marker_pairs(one, log_m, log_n, data_bits)
         assert data_bits == 3 or len(expected) >= 6
 
 

@@ -425,34 +425,19 @@ def distinct_streamlines(profiles: Profiles, tolerance_px: float) -> Profiles:
 def distinct_profiles(profiles: list, points: list, tolerance_px: float) -> tuple[list, list]:
     """Drop the profiles traced again from another seed on the same streamline (both ends
     within ``tolerance_px`` of an earlier profile's ends, either way round): they read the
-    same runs and would only repeat the same votes."""
-    seen: set = set()
-    keep_p, keep_q = [], []
-    for prof, pts in zip(profiles, points):
-        if len(pts) < 2:
-            continue
-        a = tuple(np.round(pts[0] / (2 * tolerance_px)).astype(int))
-        b = tuple(np.round(pts[-1] / (2 * tolerance_px)).astype(int))
-        key = (a, b) if a <= b else (b, a)
-        if key in seen:
-            continue
-        seen.add(key)
-        keep_p.append(prof)
-        keep_q.append(pts)
-    return keep_p, keep_q
+    same runs and would only repeat the same votes. Lists in and out (:func:`distinct_streamlines`)."""
+    offsets = _offsets(np.array([len(p) for p in profiles], np.int64))
+    values = np.concatenate(profiles).astype(np.float32) if profiles else np.zeros(0, np.float32)
+    pts = np.concatenate(points).reshape(-1, 2).astype(np.float32) if points else np.zeros((0, 2), np.float32)
+    return distinct_streamlines(Profiles(values, pts, offsets), tolerance_px).lists()
 
 
 def level_profile(profile: np.ndarray, window: int) -> np.ndarray:
     """``profile`` shifted so that its local midpoint is 0.5: the midpoint of the running
     maximum and minimum over ± ``window`` samples (shading darkens both colours alike, so a
-    fixed 0.5 cut would merge layers in shadow; the window must span a marker)."""
-    if window < 1 or len(profile) < 3:
-        return profile
-    p = np.ascontiguousarray(profile, np.float32)[None]
-    kernel = np.ones((1, 2 * window + 1), np.uint8)
-    hi = cv2.dilate(p, kernel, borderType=cv2.BORDER_REPLICATE)[0]
-    lo = cv2.erode(p, kernel, borderType=cv2.BORDER_REPLICATE)[0]
-    return profile - (hi + lo) / 2 + np.float32(0.5)
+    fixed 0.5 cut would merge layers in shadow; the window must span a marker). One
+    profile of :func:`level_profiles`."""
+    return level_profiles(profile, np.array([0, len(profile)], np.int64), window)
 
 
 def run_lengths(profile: np.ndarray, step_px: float = 0.75, min_run_px: float = 1.0):
@@ -460,16 +445,10 @@ def run_lengths(profile: np.ndarray, step_px: float = 0.75, min_run_px: float = 
 
     Boundaries are the 0.5 crossings of the interpolated value; the runs before the first
     and after the last boundary are cut by the line's ends and dropped. A run shorter than
-    ``min_run_px`` joins its two neighbours into one run.
+    ``min_run_px`` joins its two neighbours into one run. One profile of :func:`profile_runs`.
     """
-    b = profile > 0.5
-    idx = np.nonzero(b[1:] != b[:-1])[0]
-    if len(idx) < 2:
-        return np.zeros(0), np.zeros(0)
-    v0, v1 = profile[idx], profile[idx + 1]
-    t = idx + (0.5 - v0) / (v1 - v0)
-    starts, ends = _merge_speckle(list(t[:-1]), list(t[1:]), step_px, min_run_px)
-    return (ends - starts) * step_px, (starts + ends) / 2
+    runs = profile_runs(profile, np.array([0, len(profile)], np.int64), step_px, min_run_px)
+    return runs.lengths, runs.centres
 
 
 def level_profiles(values: np.ndarray, offsets: np.ndarray, window: int) -> np.ndarray:
@@ -614,12 +593,9 @@ def fit_log_m(abs_ratios: np.ndarray, log_n: float, iterations: int = 40) -> flo
 
 def standing_out(logl: np.ndarray, local_runs: int = 4) -> np.ndarray:
     """How far each run's log width stands above the local thin-layer level: the 25th
-    percentile of the runs within ± ``local_runs`` (ends reflected)."""
-    if len(logl) < local_runs + 2:
-        return np.zeros(len(logl))
-    pad = np.concatenate([logl[local_runs:0:-1], logl, logl[-2:-local_runs - 2:-1]])
-    windows = np.lib.stride_tricks.sliding_window_view(pad, 2 * local_runs + 1)
-    return logl - np.partition(windows, local_runs // 2, axis=1)[:, local_runs // 2]
+    percentile of the runs within ± ``local_runs`` (ends reflected); 0 on profiles of fewer
+    than ``local_runs`` + 2 runs. One row of :func:`standing_out_rows`."""
+    return standing_out_rows(logl, np.array([0, len(logl)], np.int64), local_runs)
 
 
 def marker_pairs(above: np.ndarray, log_m: float, log_n: float, data_bits: int | None = None,
@@ -628,26 +604,13 @@ def marker_pairs(above: np.ndarray, log_m: float, log_n: float, data_bits: int |
     from ``above`` (:func:`standing_out`).
 
     A marker is a run thicker than √(M·N) × the local thin-layer level; without a hint every
-    two consecutive markers bound a string. With ``data_bits`` (the framed length) the
-    markers are matched in pairs exactly ``data_bits`` + 4 runs apart, both ends at least
-    ``cut − loose·log M`` above the level and no marker between them.
+    two consecutive markers at least 6 runs apart bound a string. With ``data_bits`` (the
+    framed length) the markers are matched in pairs exactly ``data_bits`` + 4 runs apart,
+    both ends at least ``cut − loose·log M`` above the level and no marker between them.
+    One row of :func:`marker_pairs_rows`.
     """
-    n = len(above)
-    if n < 6 or (data_bits is not None and n < data_bits + 5):
-        return []
-    cut = (log_m + log_n) / 2
-    marker = above >= cut
-    if data_bits is None:
-        at = np.nonzero(marker)[0]
-        return [(int(i), int(j)) for i, j in zip(at[:-1], at[1:]) if j - i >= 6]
-    near = np.nonzero(above >= cut - loose * log_m)[0]
-    gap = data_bits + 4
-    ok = np.zeros(n + gap + 1, bool)
-    ok[near] = True
-    strong = np.cumsum(marker)
-    i = near[(near + gap < n)]
-    i = i[ok[i + gap] & (strong[np.minimum(i + gap - 1, n - 1)] == strong[i])]
-    return [(int(a), int(a + gap)) for a in i]
+    _, i, j = marker_pairs_rows(above, np.array([0, len(above)], np.int64), log_m, log_n, data_bits, loose)
+    return list(zip(i.tolist(), j.tolist()))
 
 
 def standing_out_rows(logl: np.ndarray, offsets: np.ndarray, local_runs: int = 4) -> np.ndarray:
