@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from layercode import codec
-from layercode.decode import scan
+from layercode.decode import scan, walk
 from layercode.decode.scan import fit_log_m, run_lengths, scan_decode, strings_in_runs
 from layercode.payload import PayloadFormat, encode_payload
 
@@ -193,9 +193,13 @@ def test_two_refused_readings_of_the_same_bits_are_taken_together(monkeypatch):
     photo = photo_from_array(np.zeros((50, 50, 3), np.uint8))
     broken = BITS[:-1] + ("1" if BITS[-1] == "0" else "0")  # the CRC no longer matches
 
-    def run(graph_bits, scan_bits, scan_margin):
+    def run(graph_bits, scan_bits, scan_margin, graph_strings=()):
+        paths = [walk.Path((k,), "0" + string + "1", start=k, forward=True)  # guards 0 … 1
+                 for k, string in enumerate(graph_strings)]
+        assert [p.data_bits for p in paths] == list(graph_strings)
         monkeypatch.setattr(readers, "decode_image", lambda photo, **kw: DecodeResult(
-            False, bits=graph_bits, reason="graph refused (forced)", confidence=0.4))
+            False, bits=graph_bits, reason="graph refused (forced)", confidence=0.4,
+            detail={"paths": paths} if kw.get("keep_detail") else None))
         monkeypatch.setattr(readers, "_scan", lambda photo, options: (None, {
             "voted": scan_bits, "margin": scan_margin, "reason": "scan refused (forced)"}))
         return readers.read_tag(photo, "both", bits=8, check="crc8")
@@ -208,6 +212,14 @@ def test_two_refused_readings_of_the_same_bits_are_taken_together(monkeypatch):
     assert not run(BITS, BITS[::-1], 0.5).found                        # they disagree
     assert not run(broken, broken, 0.5).found                          # they agree on a failed check
     assert not run("", "", 0.5).found
+    # the graph voted otherwise, but two of its start crossings read the scan's vote exactly
+    other = BITS[::-1]
+    assert run(other, BITS, 0.5, [BITS, BITS, other]).found
+    assert run(other, BITS, 0.5, [BITS, BITS, other]).bits == BITS
+    assert not run(other, BITS, 0.5, [BITS, other, other]).found       # one start only
+    assert not run(other, BITS, 0.1, [BITS, BITS, BITS]).found         # the scan's vote too weak
+    assert not run(other, broken, 0.5, [broken, broken]).found         # exact, but the check fails
+    assert run(other, BITS, 0.5, [BITS, BITS]).detail is None          # detail only when asked
 
 
 # --- the batched stages equal the first, one-profile code --------------------------------------------------------

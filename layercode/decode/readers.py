@@ -3,8 +3,9 @@
 ``both`` asks the profile reader (:mod:`layercode.decode.scan`) first — on the authors' JPEGs
 it reads about four times as many images as the graph decoder — and the graph decoder
 (:func:`layercode.decode.decode_image`) only where the profile reader abstains. Where both
-abstain but their votes are the same bits (and the profile reader's weakest bit is not at
-the thin/thick threshold), the two independent readings are taken together as the answer.
+abstain but the graph decoder read the profile reader's vote too — as its own vote, or
+exactly on two independent start crossings — and the profile reader's weakest bit is not at
+the thin/thick threshold, the two independent readings are taken together as the answer.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from layercode.payload import decode_payload, format_for
 READERS = ("both", "scan", "graph")
 DEFAULT_READER = "both"
 AGREEING_MARGIN = 0.2  # the profile reader's min bit margin for two refused readings to count
+AGREEING_STARTS = 2    # or this many graph start crossings that read the profile reader's vote exactly
 
 
 def _scan(photo: Photo, options: dict) -> tuple[object, dict]:
@@ -57,27 +59,37 @@ def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeRes
         if reader == "scan":
             return DecodeResult(False, reason=scan_stages.get("reason", "no tag found"), seconds=seconds,
                                 stages={"scan": scan_stages, "reader": "scan"})
-    result = decode_image(photo, **options)
+    voted = scan_stages.get("voted")
+    result = decode_image(photo, **{**options, "keep_detail": keep or bool(voted)})
     if reader == "graph":
         return result
+    paths = (result.detail or {}).get("paths") or []
+    if not keep and result.detail is not None:
+        result = replace(result, detail=None)
     stages = {**result.stages, "scan": {k: v for k, v in scan_stages.items() if k != "seconds"}}
     if result.found:
         stages["reader"] = "graph"
         stages["scan_reason"] = scan_stages.get("reason", "")
-    elif _agree(result, scan_stages):
-        fmt = format_for(len(result.bits), options.get("bits"), options.get("check", "crc8"),
+    elif _agree(result, scan_stages, paths):
+        fmt = format_for(len(voted), options.get("bits"), options.get("check", "crc8"),
                          options.get("ecc_symbols", 0))
-        payload = decode_payload(result.bits, fmt) if fmt is not None else None
+        payload = decode_payload(voted, fmt) if fmt is not None else None
         if payload is not None and payload.check != "failed" and payload.id is not None:
             stages["reader"] = "both agreeing"
             stages["graph_reason"] = result.reason
-            return replace(result, found=True, id=payload.id, check=payload.check, reason="",
+            stages["graph_bits"] = result.bits
+            return replace(result, found=True, bits=voted, id=payload.id, check=payload.check, reason="",
                            format=fmt.to_dict(), seconds=result.seconds + seconds, stages=stages)
     return replace(result, seconds=result.seconds + seconds, stages=stages)
 
 
-def _agree(result: DecodeResult, scan_stages: dict) -> bool:
-    """Both readers refused, but voted the same bits, the profile reader's weakest bit clear
-    of the thin/thick threshold."""
-    return bool(result.bits) and result.bits == scan_stages.get("voted") \
-        and scan_stages.get("margin", 0.0) >= AGREEING_MARGIN
+def _agree(result: DecodeResult, scan_stages: dict, paths: list) -> bool:
+    """Both readers refused, but the graph decoder read the profile reader's vote too — as
+    its own vote, or exactly on ``AGREEING_STARTS`` independent start crossings (``paths``:
+    the graph's strings of the voted length) — and the profile reader's weakest bit stands
+    clear of the thin/thick threshold."""
+    voted = scan_stages.get("voted")
+    if not voted or scan_stages.get("margin", 0.0) < AGREEING_MARGIN:
+        return False
+    exact = len({p.start for p in paths if p.data_bits == voted})
+    return result.bits == voted or exact >= AGREEING_STARTS
