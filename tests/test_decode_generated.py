@@ -28,9 +28,11 @@ def test_rendered_shape_decodes_with_crc(shape, view):
 
 
 VIEWS = [("vase", (30.0, 15.0)), ("vase", (100.0, 0.0)), ("vase", (200.0, 25.0)), ("vase", (300.0, -10.0)),
-         ("sphere", (30.0, 15.0)), ("sphere", (200.0, 25.0)), ("sphere", (60.0, 30.0)),
+         ("sphere", (30.0, 15.0)), ("sphere", (200.0, 25.0)), ("sphere", (60.0, 30.0)), ("sphere", (150.0, 10.0)),
          ("bracket", (30.0, 15.0)), ("bracket", (100.0, 0.0)), ("bracket", (300.0, -10.0)), ("bracket", (150.0, 10.0)),
-         ("cheese_wedge", (100.0, 0.0)), ("cheese_wedge", (300.0, -10.0)), ("cheese_wedge", (150.0, 10.0))]
+         ("bracket", (200.0, 25.0)),
+         ("cheese_wedge", (100.0, 0.0)), ("cheese_wedge", (300.0, -10.0)), ("cheese_wedge", (150.0, 10.0)),
+         ("cheese_wedge", (60.0, 30.0))]
 
 
 @functools.lru_cache(maxsize=None)

@@ -62,6 +62,7 @@ class Settings:
     accept_orientation: float = 0.9   # weighted share of the strings read in the voted direction
     accept_share: float = 0.34        # share of the starts that read the chosen length
     open_raw_share: float = 0.5       # the same for a raw payload of unknown length
+    checked_share: float = 0.2        # the same when check bits vouch for the string
     open_raw_min_bits: int = 8        # shortest raw payload accepted without a length hint
     # With check bits (CRC or Reed–Solomon) a wrong read is caught anyway: looser limits.
     checked_exact: int = 2
@@ -317,7 +318,7 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     open_raw = bits is None and fmt.is_raw  # nothing but agreement vouches for the length
     if open_raw and length < settings.open_raw_min_bits:
         reasons.append(f"{length} bits without a check is too short to trust; give --bits")
-    if share < (settings.open_raw_share if open_raw else settings.accept_share):
+    if share < (settings.open_raw_share if open_raw else settings.checked_share if checked else settings.accept_share):
         reasons.append(f"paths disagree on the length ({share:.0%} read {length} bits)")
     result.found = not reasons
     result.reason = "; ".join(reasons)

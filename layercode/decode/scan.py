@@ -70,8 +70,9 @@ class ScanSettings:
     min_exact: int = 3             # sites whose string equals the vote exactly
     min_agreement: float = 0.6     # weighted majority of every bit
     min_margin: float = 0.3        # every bit's median level margin (raw payloads)
-    min_share: float = 0.34        # share of all voting sites on the chosen length (hint given)
+    min_share: float = 0.34        # share of the voting sites (on readable lengths) on the chosen length
     open_share: float = 0.5        # the same for a raw payload without a hint
+    checked_share: float = 0.2     # the same when check bits vouch for the string
     open_raw_min_bits: int = 8     # shortest raw payload accepted without a length hint
 
 
@@ -830,10 +831,11 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
     stages["lengths"] = dict(sorted(sites.items(), key=lambda kv: -kv[1])[:5])
     if not groups:
         return refuse("no complete string between two markers")
-    all_sites = len({g[1] for strings in groups.values() for g in strings})
     best = None
     readable = [L for L in sorted(groups, key=lambda L: -sites[L])
                 if format_for(L, bits, check, ecc_symbols) is not None]
+    # strings of a length no payload of this format has are misframed, not a rival reading
+    all_sites = len({g[1] for L in readable for g in groups[L]})
     for length in readable[:3]:
         fmt = format_for(length, bits, check, ecc_symbols)
         voted, agreement, count, exact, margin = vote(groups[length])
@@ -859,7 +861,8 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
         reasons.append(f"a bit is uncertain (agreement {agreement:.2f})")
     if margin < (settings.min_margin if fmt.is_raw else 0.0):
         reasons.append(f"a bit's layers are too close to the thin/thick threshold (margin {margin:.2f})")
-    if share < (settings.open_share if open_raw else settings.min_share):  # a check vouches for the length
+    need_share = settings.open_share if open_raw else settings.min_share if fmt.is_raw else settings.checked_share
+    if share < need_share:
         reasons.append(f"profiles disagree on the length ({share:.0%} read {length} bits)")
     if open_raw and length < settings.open_raw_min_bits:
         reasons.append(f"{length} bits without a check is too short to trust")
