@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 from layercode import codec
+from layercode.decode import profiles as prof
 from layercode.decode import scan, walk
-from layercode.decode.scan import fit_log_m, run_lengths, scan_decode, strings_in_runs
+from layercode.decode.profiles import run_lengths
+from layercode.decode.scan import fit_log_m, scan_decode, strings_in_runs
 from layercode.payload import PayloadFormat, encode_payload
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "paper"
@@ -393,9 +395,9 @@ def traced():
 
     rgb, alpha = stripes(codec.encode_units(BITS), angle_deg=-70.0, bend_px=25.0, hole=True)
     value, mask, width, _, _ = scan.stripe_value(photo_from_array(rgb, alpha))
-    nx, ny, coh = scan.normal_field(value, mask, width)
-    seeds = scan.seed_points(mask, 300, border_px=1.0)
-    batched = scan.trace_streamlines(value, mask, nx, ny, coh, seeds, 1.0, 0.8)
+    nx, ny, coh = prof.normal_field(value, mask, width)
+    seeds = prof.seed_points(mask, 300, border_px=1.0)
+    batched = prof.trace_streamlines(value, mask, nx, ny, coh, seeds, 1.0, 0.8)
     return batched, reference_trace(value, mask, nx, ny, coh, seeds, 1.0, 0.8), width, (value, mask, nx, ny, coh, seeds)
 
 
@@ -408,7 +410,7 @@ def test_trace_streamlines_equals_the_per_line_tracer(traced):
         np.testing.assert_array_equal(c, d)
     # any turn allowed (the usable mask alone stops a line), 0.5 px steps, a few seeds
     value, mask, nx, ny, coh, seeds = inputs
-    got_p, got_q = scan.trace_profiles(value, mask, nx, ny, coh, seeds[::9], 0.5, 0.0)
+    got_p, got_q = prof.trace_profiles(value, mask, nx, ny, coh, seeds[::9], 0.5, 0.0)
     profiles, points = reference_trace(value, mask, nx, ny, coh, seeds[::9], 0.5, 0.0)
     assert len(got_p) == len(profiles) and sum(map(len, got_p)) > sum(map(len, batched.lists()[0][::9]))
     for a, b, c, d in zip(got_p, profiles, got_q, points):
@@ -419,8 +421,8 @@ def test_trace_streamlines_equals_the_per_line_tracer(traced):
 def test_distinct_streamlines_equals_distinct_profiles(traced):
     batched, (profiles, points), _, _ = traced
     keep_p, keep_q = reference_distinct_profiles(profiles, points, 1.0)
-    kept = scan.distinct_streamlines(batched, 1.0)
-    listed = scan.distinct_profiles(profiles, points, 1.0)  # the list API
+    kept = prof.distinct_streamlines(batched, 1.0)
+    listed = prof.distinct_profiles(profiles, points, 1.0)  # the list API
     assert len(listed[0]) == len(keep_p) and all(np.array_equal(a, b) for a, b in zip(listed[1], keep_q))
     assert 0 < len(kept) == len(keep_p) < len(batched)  # some lines were traced twice
     got_p, got_q = kept.lists()
@@ -433,7 +435,7 @@ def test_distinct_streamlines_equals_distinct_profiles(traced):
     values = [np.arange(len(q), dtype=np.float32) for q in lines]
     v, offsets = ragged(values)
     pts = np.concatenate(lines).reshape(-1, 2)
-    kept = scan.distinct_streamlines(scan.Profiles(v, pts, offsets), 1.0)
+    kept = prof.distinct_streamlines(prof.Profiles(v, pts, offsets), 1.0)
     keep_p, keep_q = reference_distinct_profiles(values, lines, 1.0)
     assert len(kept) == len(keep_p) == 2
     for a, b in zip(kept.lists()[1], keep_q):
@@ -448,15 +450,15 @@ def test_level_profiles_and_profile_runs_equal_the_one_profile_stages(traced):
     values, offsets = ragged(rows)
     speckled = 0
     for window in (0, 3, int(round(5 * width))):
-        levelled = scan.level_profiles(values, offsets, window)
-        runs = scan.profile_runs(levelled, offsets, 1.0, 1.5)
+        levelled = prof.level_profiles(values, offsets, window)
+        runs = prof.profile_runs(levelled, offsets, 1.0, 1.5)
         assert len(runs) == len(rows)
         for r, row in enumerate(rows):
             one = reference_level_profile(row, window)
             np.testing.assert_array_equal(levelled[offsets[r]:offsets[r + 1]], one)
-            np.testing.assert_array_equal(scan.level_profile(row, window), one)  # the one-profile API
+            np.testing.assert_array_equal(prof.level_profile(row, window), one)  # the one-profile API
             lengths, centres = reference_run_lengths(one, 1.0, 1.5)
-            for got, want in zip(scan.run_lengths(one, 1.0, 1.5), (lengths, centres)):
+            for got, want in zip(prof.run_lengths(one, 1.0, 1.5), (lengths, centres)):
                 np.testing.assert_array_equal(got, want)
             a, b = runs.offsets[r], runs.offsets[r + 1]
             np.testing.assert_array_equal(runs.lengths[a:b], lengths)
