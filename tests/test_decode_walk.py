@@ -139,3 +139,88 @@ def test_direction_from_guards_and_layer_levels():
     assert walk.Path((1,), "11100", ratios=steps).data_bits == "011"  # guards alone: reversed
     # unframed strings stay out whatever the direction
     assert walk.Path((1,), "01100", forward=True).data_bits is None
+
+
+def reference_strings_in_walk(graph, taken, rule, window=4, pair_length=None):
+    """The first, one-walk-at-a-time strings_in_walk (its level fit: two_levels on each string)."""
+    from layercode.decode.levels import two_levels
+
+    n = len(taken)
+    if n < 4 or (pair_length is not None and n < pair_length + 2):
+        return []
+    thick, s = walk.layer_profile(graph, taken)
+    mu, cut = rule.log_m, rule.marker_cut
+    vals = sorted(float(v) for v in thick if math.isfinite(v))
+    if not vals:
+        return []
+    score = reference_scores(thick.tolist(), vals[len(vals) // 2], cut - mu / 2, window)
+    out = []
+
+    def emit(i, j):
+        steps = s[i + 2: j]
+        if len(steps) < 2 or not np.isfinite(steps).all():
+            return
+        if not rule.levels:
+            out.append((taken[i + 1: j + 1], "".join("1" if abs(v) >= mu / 2 else "0" for v in steps),
+                        tuple(float(v) for v in steps)))
+            return
+        layers = np.asarray(thick[i + 1: j], float)
+        if not np.isfinite(layers).all():
+            return
+        z, margin, contrast = two_levels(layers, 1)
+        if not np.isfinite(contrast):
+            return
+        change = z[1:] != z[:-1]
+        m = np.minimum(np.minimum(margin[:-1], margin[1:]), 1.0)
+        pseudo = (mu / 2) * (1 + np.where(change, m, -m)) * np.where(np.asarray(steps) < 0, -1.0, 1.0)
+        out.append((taken[i + 1: j + 1], "".join("1" if ch else "0" for ch in change), tuple(float(v) for v in pseudo)))
+
+    if pair_length is None:
+        prev = -1
+        for i in range(n):
+            if score[i] >= cut:
+                emit(prev, i)
+                prev = i
+        return out
+    gap = pair_length + 2
+    for i in range(-1, n - gap):
+        j = i + gap
+        if i >= 0 and score[i] < cut - mu / 2:
+            continue
+        if score[j] < cut - mu / 2 or any(score[k] >= cut for k in range(i + 1, j)):
+            continue
+        emit(i, j)
+    return out
+
+
+def test_strings_of_many_walks_equal_one_walk_at_a_time():
+    """Walks over noisy copies of a code (markers, holes, censored ends): all at once, the
+    strings and every ratio are those read walk by walk."""
+    from layercode import codec
+
+    rng = np.random.default_rng(11)
+    units = []
+    for bits in ("1011", "100110", "101100111010", "110010011101", "101100111010", "0111"):
+        units += codec.encode_units(bits, 2.0, 4.0)[:-1]
+    units = np.array(units + [4.0] * 3)
+    n = len(units)
+    ly = np.log(units * 5.0) + rng.normal(0, 0.15, n)
+    s = np.r_[np.nan, np.diff(ly)] + rng.normal(0, 0.05, n)
+    ly[rng.random(n) < 0.04] = np.nan  # unmeasured layers
+    s[rng.random(n) < 0.03] = np.nan
+    s_end = np.where(rng.random(n) < 0.5, s + 0.3, np.nan)
+    graph = walk.Graph(links={}, s=s, ly=ly, s_end=s_end, s_start=np.full(n, np.nan), v=np.zeros((n, 2)),
+                       x=np.zeros(n, int), y=np.zeros(n, int))
+    walks = [tuple(range(a, min(n, a + length))) for a, length in
+             zip(rng.integers(0, n - 4, 400), rng.integers(2, 60, 400))]
+    walks += [(0, 1, 2), tuple(range(n))]
+    found = 0
+    for levels in (True, False):
+        rule = walk.StepRule(math.log(2.0), math.log(4.0), levels=levels)
+        for pair_length in (None, 6, 14, 200):
+            got = walk.strings_in_walks(graph, walks, rule, pair_length=pair_length)
+            want = [reference_strings_in_walk(graph, w, rule, pair_length=pair_length) for w in walks]
+            assert got == want, (levels, pair_length)
+            assert walk.strings_in_walk(graph, walks[-1], rule, pair_length=pair_length) == want[-1]
+            found += sum(map(len, want))
+    assert found > 200

@@ -107,7 +107,7 @@ def _labels_at(photo: Photo, scale: float, model, background, width_px: float | 
     if model is None:
         if mask.sum() < 50:
             return mask, None, background, None, None
-        model = segment.fit_colour_model(feats[mask], light[mask])
+        model = segment.fit_colour_model(feats, light, where=mask)
         if model is None:
             return mask, None, background, None, None
     score = segment.colour_score(feats, model)

@@ -48,9 +48,17 @@ def _group_median(key: np.ndarray, value: np.ndarray, groups: int) -> tuple[np.n
         return med, count
     finite = value[np.isfinite(value)]
     lo_v, span = (float(finite.min()), float(np.ptp(finite)) + 1e-9) if finite.size else (0.0, 1.0)
-    # one stable argsort on key + value scaled into [0, 0.5): faster than lexsort
-    order = np.argsort(key + (np.nan_to_num(value, nan=lo_v) - lo_v) * (0.5 / span), kind="stable")
+    # one argsort on key + value scaled into [0, 0.5): faster than lexsort. Rows of equal
+    # sort key and equal value may come in any order (the medians are the same); only where
+    # equal keys hold different values (or NaN) the stable order is needed
+    sort_key = key + (np.nan_to_num(value, nan=lo_v) - lo_v) * (0.5 / span)
+    order = np.argsort(sort_key)
     v = value[order]
+    if len(v) > 1:
+        ordered = sort_key[order]
+        if ordered[-1] != ordered[-1] or ((ordered[1:] == ordered[:-1]) & ~(v[1:] == v[:-1])).any():
+            order = np.argsort(sort_key, kind="stable")
+            v = value[order]
     starts = np.r_[0, np.cumsum(count)[:-1]]
     has = count > 0
     lo = starts[has] + (count[has] - 1) // 2
@@ -111,26 +119,40 @@ def fit_log_m(values: np.ndarray, weights: np.ndarray | None = None, iterations:
     if len(x) < 8:
         return None
     top = max(float(x.max()), 1e-3)
+    # the four starts side by side, one row each: the same arithmetic as one at a time
+    starts = (0.4, 0.6, 0.8, 1.1)
+    mu = np.array(starts)[:, None]  # per start (4×1): the log M mode, the shared spread
+    s0 = mu / 4
+    pi = np.tile([0.45, 0.45, 0.1], (len(starts), 1))  # and the weights of (0, log M, outliers)
+    root = np.sqrt(2 * np.pi)
+    for _ in range(iterations):
+        p0 = pi[:, 0:1] * 2 * np.exp(-0.5 * (x / s0) ** 2) / (s0 * root)
+        p1 = pi[:, 1:2] * np.exp(-0.5 * ((x - mu) / s0) ** 2) / (s0 * root)
+        p2 = pi[:, 2:3] / top
+        total = p0 + p1
+        total += p2
+        total += 1e-300
+        # the responsibilities p_c / total · w, one component at a time (in place)
+        g0 = np.divide(p0, total, out=p0)
+        g0 *= w
+        g1 = np.divide(p1, total, out=p1)
+        g1 *= w
+        g2 = p2 / total
+        g2 *= w
+        nk = np.stack([g0.sum(1), g1.sum(1), g2.sum(1)], 1) + 1e-12
+        pi = np.clip(nk / nk.sum(1, keepdims=True), 0.01, None)
+        pi /= pi.sum(1, keepdims=True)
+        mu = np.clip((g1 * x).sum(1) / nk[:, 1], 0.3, 1.6)[:, None]
+        # one noise level for both modes: the same measurement makes both
+        var = ((g0 * x * x).sum(1) + (g1 * (x - mu) ** 2).sum(1)) / (nk[:, 0] + nk[:, 1])
+        cap = mu[:, 0] / 2.5
+        s0 = np.clip(np.sqrt(var), 0.02, np.where(cap < 0.3, cap, 0.3))[:, None]  # min(0.3, mu/2.5)
+    loglik = (w * np.log(total)).sum(1)
     best = None
-    for start in (0.4, 0.6, 0.8, 1.1):
-        mu, s0, pi = start, start / 4, np.array([0.45, 0.45, 0.1])
-        for _ in range(iterations):
-            p0 = pi[0] * 2 * np.exp(-0.5 * (x / s0) ** 2) / (s0 * np.sqrt(2 * np.pi))
-            p1 = pi[1] * np.exp(-0.5 * ((x - mu) / s0) ** 2) / (s0 * np.sqrt(2 * np.pi))
-            p2 = np.full_like(x, pi[2] / top)
-            total = p0 + p1 + p2 + 1e-300
-            g = np.stack([p0, p1, p2]) / total * w
-            nk = g.sum(1) + 1e-12
-            pi = np.clip(nk / nk.sum(), 0.01, None)
-            pi /= pi.sum()
-            mu = float(np.clip((g[1] * x).sum() / nk[1], 0.3, 1.6))
-            # one noise level for both modes: the same measurement makes both
-            var = ((g[0] * x * x).sum() + (g[1] * (x - mu) ** 2).sum()) / (nk[0] + nk[1])
-            s0 = float(np.clip(np.sqrt(var), 0.02, min(0.3, mu / 2.5)))
-        s1 = s0
-        loglik = float((w * np.log(total)).sum())
-        if best is None or loglik > best.loglik:
-            best = Mixture(mu, s0, s1, float(pi[1]), float(pi[2]), loglik)
+    for r in range(len(starts)):
+        if best is None or float(loglik[r]) > best.loglik:
+            best = Mixture(float(mu[r, 0]), float(s0[r, 0]), float(s0[r, 0]), float(pi[r, 1]), float(pi[r, 2]),
+                           float(loglik[r]))
     return best
 
 

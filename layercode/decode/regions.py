@@ -34,7 +34,7 @@ class Regions:
 def label_regions(labels: np.ndarray, min_area: int = 4) -> Regions:
     """Flood-fill (4-connected) the black and the white pixels into regions of at least
     ``min_area`` px; smaller specks become id 0."""
-    ids = np.zeros(labels.shape, np.int32)
+    ids = None
     colour, area, centroid = [0], [0], [(0.0, 0.0)]
     next_id = 1
     for value in (BLACK, WHITE):
@@ -44,7 +44,10 @@ def label_regions(labels: np.ndarray, min_area: int = 4) -> Regions:
         keep[0] = False
         new = np.zeros(n, np.int32)
         new[keep] = np.arange(next_id, next_id + int(keep.sum()), dtype=np.int32)
-        ids += new[comp]
+        if ids is None:
+            ids = np.take(new, comp)  # (np.take: twice as fast as new[comp])
+        else:
+            ids += np.take(new, comp)
         next_id += int(keep.sum())
         colour += [value] * int(keep.sum())
         area += sizes[keep].tolist()
@@ -52,20 +55,37 @@ def label_regions(labels: np.ndarray, min_area: int = 4) -> Regions:
     return Regions(ids, np.array(colour, np.int8), np.array(area, np.int64), np.array(centroid, np.float64))
 
 
+def _pair_index(ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The 4-neighbour pairs of :func:`boundary_pairs` as flat pixel indices into ``ids``
+    (row-major; right-hand pairs first, then downward ones, each in row-major order)."""
+    h, w = ids.shape
+    used = ids > 0
+    out_p, out_q = [], []
+    for dy, dx in ((0, 1), (1, 0)):
+        a = ids[: h - dy, : w - dx]
+        b = ids[dy:, dx:]
+        differ = a != b
+        differ &= used[: h - dy, : w - dx]
+        differ &= used[dy:, dx:]
+        at = np.flatnonzero(differ)  # in the (h − dy)×(w − dx) window
+        flat = at + (at // (w - dx)) * dx if dx else at
+        out_p.append(flat)
+        out_q.append(flat + (dy * w + dx))
+    return np.concatenate(out_p), np.concatenate(out_q)
+
+
+def _rows_cols(flat: np.ndarray, w: int) -> np.ndarray:
+    """Flat pixel indices → int32 n×2 (y, x)."""
+    return np.stack([flat // w, flat % w], 1).astype(np.int32)
+
+
 def boundary_pairs(ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """4-neighbour pixel pairs lying in two different regions.
 
     Returns (p, q): int32 arrays n×2 of (y, x) with ``ids[p] != ids[q]``, both non-zero.
     """
-    out_p, out_q = [], []
-    for dy, dx in ((0, 1), (1, 0)):
-        a = ids[: ids.shape[0] - dy, : ids.shape[1] - dx]
-        b = ids[dy:, dx:]
-        ys, xs = np.nonzero((a != b) & (a > 0) & (b > 0))
-        p = np.stack([ys, xs], 1).astype(np.int32)
-        out_p.append(p)
-        out_q.append(p + np.array([dy, dx], np.int32))
-    return np.concatenate(out_p), np.concatenate(out_q)
+    fp, fq = _pair_index(ids)
+    return _rows_cols(fp, ids.shape[1]), _rows_cols(fq, ids.shape[1])
 
 
 def layer_width(labels: np.ndarray) -> float:
@@ -85,15 +105,28 @@ def layer_width(labels: np.ndarray) -> float:
     return 4.0 / np.pi * area / pairs
 
 
+_INDICATOR = np.zeros((1, 256), np.float32)
+_INDICATOR[0, BLACK], _INDICATOR[0, WHITE] = 1.0, -1.0
+"""Label → black-minus-white indicator (1 black, −1 white, 0 unused)."""
+
+
+def _indicator_gradient(labels: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """(gx, gy), float32 H×W: the Sobel gradient of the Gaussian-smoothed (``sigma`` px)
+    black-minus-white indicator."""
+    f = cv2.LUT(labels.astype(np.uint8, copy=False), _INDICATOR)
+    f = cv2.GaussianBlur(f, (0, 0), sigma)
+    return cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3)
+
+
+def _unit(gx: np.ndarray, gy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    norm = np.sqrt(gx * gx + gy * gy) + 1e-12
+    return gx / norm, gy / norm
+
+
 def normal_field(labels: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
     """Unit vectors (nx, ny), float32 H×W, pointing from white towards black: the gradient
     of the Gaussian-smoothed (``sigma`` px) black-minus-white indicator."""
-    f = (labels == BLACK).astype(np.float32) - (labels == WHITE).astype(np.float32)
-    f = cv2.GaussianBlur(f, (0, 0), sigma)
-    gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3)
-    norm = np.sqrt(gx * gx + gy * gy) + 1e-12
-    return gx / norm, gy / norm
+    return _unit(*_indicator_gradient(labels, sigma))
 
 
 @dataclass
@@ -126,24 +159,32 @@ def boundary(ids: np.ndarray, labels: np.ndarray, sigma: float, cell_px: float =
     """All boundary pairs with their unit normal (from a into b, ``sigma`` px smoothing) and
     their piece: connected, one normal quadrant, and within one ``cell_px`` square of a grid
     (0 = no grid) so that a piece is local."""
-    p, q = boundary_pairs(ids)
-    ia, ib = ids[p[:, 0], p[:, 1]], ids[q[:, 0], q[:, 1]]
+    w = ids.shape[1]
+    fp, fq = _pair_index(ids)  # flat pixel indices; p is made the pixel in the lower id
+    flat_ids = ids.ravel()
+    ia, ib = flat_ids[fp], flat_ids[fq]
     swap = ia > ib
-    p[swap], q[swap] = q[swap].copy(), p[swap].copy()
+    fp, fq = np.where(swap, fq, fp), np.where(swap, fp, fq)
     ia, ib = np.minimum(ia, ib), np.maximum(ia, ib)
-    nx, ny = normal_field(labels, sigma)
-    g = np.stack([nx[p[:, 0], p[:, 1]] + nx[q[:, 0], q[:, 1]], ny[p[:, 0], p[:, 1]] + ny[q[:, 0], q[:, 1]]], 1)
-    g /= np.linalg.norm(g, axis=1, keepdims=True) + 1e-12
+    p, q = _rows_cols(fp, w), _rows_cols(fq, w)
+    # the normal field only where it is needed: at both pixels of every pair
+    gx, gy = _indicator_gradient(labels, sigma)
+    gx, gy = gx.ravel(), gy.ravel()
+    nxp, nyp = _unit(gx[fp], gy[fp])
+    nxq, nyq = _unit(gx[fq], gy[fq])
+    g = np.stack([nxp + nxq, nyp + nyq], 1)
+    square = g * g  # (np.linalg.norm(g, axis=1), its sum written out: faster for two columns)
+    g /= (np.sqrt(square[:, 0] + square[:, 1]) + 1e-12)[:, None]
     # g points towards black; the normal from a into b points towards b's colour.
-    b_black = labels[q[:, 0], q[:, 1]] == BLACK
+    b_black = labels.ravel()[fq] == BLACK
     normal = np.where(b_black[:, None], g, -g).astype(np.float32)
     ribbon = np.zeros(ids.shape, np.uint8)
-    ribbon[p[:, 0], p[:, 1]] = 1
-    ribbon[q[:, 0], q[:, 1]] = 1
+    ribbon.ravel()[fp] = 1
+    ribbon.ravel()[fq] = 1
     _, comp = cv2.connectedComponents(ribbon, connectivity=8)
     quadrant = ((np.arctan2(normal[:, 1], normal[:, 0]) + np.pi) / (np.pi / 2)).astype(np.int64) % 4
     pair = ia.astype(np.int64) * (int(ib.max(initial=0)) + 1) + ib
-    key = comp[p[:, 0], p[:, 1]].astype(np.int64) * 4 + quadrant
+    key = comp.ravel()[fp].astype(np.int64) * 4 + quadrant
     if cell_px > 0:
         cols = int(ids.shape[1] // cell_px) + 1
         key = key * ((int(ids.shape[0] // cell_px) + 1) * cols) + (p[:, 0] // cell_px).astype(np.int64) * cols \
@@ -153,8 +194,8 @@ def boundary(ids: np.ndarray, labels: np.ndarray, sigma: float, cell_px: float =
     first = np.zeros(len(uniq), np.int64)
     first[segment[::-1]] = np.arange(len(segment))[::-1]
     seg_map = np.full(ids.shape, -1, np.int32)
-    seg_map[p[:, 0], p[:, 1]] = segment
-    seg_map[q[:, 0], q[:, 1]] = segment
+    seg_map.ravel()[fp] = segment
+    seg_map.ravel()[fq] = segment
     return Boundary(p, q, ia, ib, normal, segment.astype(np.int64), ia[first], ib[first], seg_map)
 
 
@@ -179,31 +220,37 @@ def far_piece(bnd: Boundary, ids: np.ndarray, region: np.ndarray, nxt: np.ndarra
     pixel is used if it joins the right two regions.
     """
     h, w = ids.shape
-    right, down = bnd.__dict__.setdefault("_piece_maps", _piece_maps(bnd, (h, w)))
-    n = len(region)
-    out = np.full(n, -1, np.int64)
+    if "_piece_maps" not in bnd.__dict__:  # made once per boundary
+        bnd.__dict__["_piece_maps"] = _piece_maps(bnd, (h, w))
+    right, down = bnd.__dict__["_piece_maps"]
+    right, down = right.ravel(), down.ravel()
+    out = np.full(len(region), -1, np.int64)
     at = np.clip(at, 0, [h - 1, w - 1])
     inside = np.clip(inside, 0, [h - 1, w - 1])
 
-    def lookup(a, b, todo):
-        lo = np.minimum(a, b)
-        dy, dx = np.abs(a[:, 0] - b[:, 0]), np.abs(a[:, 1] - b[:, 1])
-        piece = np.where((dy == 0) & (dx == 1), right[lo[:, 0], lo[:, 1]],
-                         np.where((dy == 1) & (dx == 0), down[lo[:, 0], lo[:, 1]], -1))
-        hit = todo & (piece >= 0)
-        out[hit] = piece[hit]
+    def lookup(y1, x1, y2, x2):
+        """The piece of the pair (y1, x1)–(y2, x2) when they are 4-neighbours, else −1."""
+        lo = np.minimum(y1, y2) * w + np.minimum(x1, x2)
+        dy, dx = np.abs(y1 - y2), np.abs(x1 - x2)
+        return np.where((dy == 0) & (dx == 1), right[lo], np.where((dy == 1) & (dx == 0), down[lo], -1))
 
-    todo = ~censored
-    lookup(inside, at, todo)
-    corner1 = np.stack([inside[:, 0], at[:, 1]], 1)
-    corner2 = np.stack([at[:, 0], inside[:, 1]], 1)
-    for corner in (corner1, corner2):
-        todo = (out < 0) & ~censored
-        in_region = ids[corner[:, 0], corner[:, 1]] == region
-        lookup(np.where(in_region[:, None], corner, inside), np.where(in_region[:, None], at, corner), todo)
-    todo = (out < 0) & ~censored
-    drawn = bnd.seg_map[at[:, 0], at[:, 1]]
-    out[todo] = drawn[todo]
+    # each try only on the (uncensored) marches the tries before left unresolved
+    todo = np.nonzero(~censored)[0]
+    ay, ax, iy, ix = at[todo, 0], at[todo, 1], inside[todo, 0], inside[todo, 1]
+    piece = lookup(iy, ix, ay, ax)
+    for first_y in (True, False):  # corner (y inside, x at), then (y at, x inside)
+        hit = piece >= 0
+        out[todo[hit]] = piece[hit]
+        left = ~hit
+        todo, ay, ax, iy, ix = todo[left], ay[left], ax[left], iy[left], ix[left]
+        cy, cx = (iy, ax) if first_y else (ay, ix)
+        in_region = ids[cy, cx] == region[todo]
+        piece = lookup(np.where(in_region, cy, iy), np.where(in_region, cx, ix),
+                       np.where(in_region, ay, cy), np.where(in_region, ax, cx))
+    hit = piece >= 0
+    out[todo[hit]] = piece[hit]
+    todo = todo[~hit]
+    out[todo] = bnd.seg_map[at[todo, 0], at[todo, 1]]
     ok = out >= 0
     pa, pb = bnd.seg_a[np.maximum(out, 0)], bnd.seg_b[np.maximum(out, 0)]
     match = ok & (((pa == region) & (pb == nxt)) | ((pb == region) & (pa == nxt)))
@@ -236,10 +283,22 @@ class Samples:
         return len(self.a)
 
 
+def argsort_stable(key: np.ndarray) -> np.ndarray:
+    """``np.argsort(key, kind="stable")``, faster: the (vectorised) default sort, which
+    gives the same permutation when no two keys are equal; else, or with NaN keys, the
+    stable sort."""
+    order = np.argsort(key)
+    if len(order) > 1:
+        ordered = key[order]
+        if ordered[-1] != ordered[-1] or (ordered[1:] == ordered[:-1]).any():
+            return np.argsort(key, kind="stable")
+    return order
+
+
 def pick_per_group(group: np.ndarray, limit: int, seed: int = 0) -> np.ndarray:
     """Indices of at most ``limit`` random rows per value of ``group``."""
     rng = np.random.default_rng(seed)
-    order = np.argsort(group + rng.random(len(group)), kind="stable")  # by group, then at random
+    order = argsort_stable(group + rng.random(len(group)))  # by group, then at random
     sorted_key = group[order]
     starts = np.r_[0, np.nonzero(np.diff(sorted_key))[0] + 1]
     rank = np.arange(len(group)) - np.repeat(starts, np.diff(np.r_[starts, len(group)]))
@@ -265,51 +324,88 @@ def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.
     lies within the last step; with a colour ``score`` field (> 0 inside when multiplied by
     ``sign``) it is placed at the score's zero crossing (sub-pixel), else mid-step. Censored
     when the walk met unused pixels, the image edge or ``max_len``.
+
+    The steps go to t = step/2, 3·step/2, … ≤ ``max_len`` px (pixel = rint(start + t ·
+    direction) in float32); each walk's first step out is found first, everything else is
+    worked out from it at the end.
     """
     n = len(start)
-    length = np.full(n, np.nan, np.float32)
+    h, w = ids.shape
+    sx, sy = start[:, 0].astype(np.float32), start[:, 1].astype(np.float32)
+    dx, dy = direction[:, 0].astype(np.float32), direction[:, 1].astype(np.float32)
+    # a frame of zeros stands for "outside the image", wide enough that no step leaves it
+    # (else one pixel wide and the steps clipped to it); the flat index of the pixel stepped
+    # to is computed in float32 (exact below 2**24 pixels; beyond, float64)
+    reach = float(np.abs(direction).max(initial=0.0)) * (max_len + step) + 2
+    pad = int(reach) + 1 if reach < 64 else 1
+    framed = np.zeros((h + 2 * pad, w + 2 * pad), np.int32)
+    framed[pad: pad + h, pad: pad + w] = ids
+    flat = framed.ravel()
+    ftype = np.float32 if framed.size < 2 ** 24 else np.float64
+    wide, offset = ftype(w + 2 * pad), ftype(pad * (w + 2 * pad) + pad)
+    ts = []  # the distances stepped to, accumulated as t += step
+    t = step / 2
+    while t <= max_len:
+        ts.append(t)
+        t += step
+    # the walks stepped: all of ``rows`` (indices into the n walks), of which ``live`` are
+    # still inside; the rows are thinned out when fewer than 3/4 of them are live
+    out_at = np.full(n, -1, np.int64)  # the step of each walk's exit (−1: none)
+    rows = np.arange(n)
+    live = np.ones(n, bool)
+    count = n
+    ax, ay, adx, ady = sx, sy, dx, dy
+    want = region.astype(np.int32)
+    for k, t in enumerate(ts):
+        if not count:
+            break
+        tt = np.float32(t)
+        xr = np.rint(ax + tt * adx)
+        yr = np.rint(ay + tt * ady)
+        if pad == 1:
+            np.clip(xr, -1, w, out=xr)
+            np.clip(yr, -1, h, out=yr)
+        lin = yr.astype(ftype, copy=False) * wide
+        lin += xr
+        lin += offset
+        done = flat[lin.astype(np.intp)] != want
+        done &= live
+        at = np.nonzero(done)[0]
+        if at.size:
+            out_at[rows[at]] = k
+            live[at] = False
+            count -= at.size
+            if count < 0.75 * rows.size:
+                keep = np.nonzero(live)[0]
+                rows, live, want = rows[keep], live[keep], want[keep]
+                ax, ay, adx, ady = ax[keep], ay[keep], adx[keep], ady[keep]
+    # the exits: the pixel stepped to there and the one before (as computed on the way)
+    length = np.full(n, max_len, np.float32)
     reached = np.zeros(n, np.int32)
     where = np.zeros((n, 2), np.int64)
     last = np.rint(start[:, ::-1]).astype(np.int64)
-    alive = np.arange(n)
-    h, w = ids.shape
-    t = step / 2
-    # a one-pixel frame of zeros stands for "outside the image"
-    framed = np.zeros((h + 2, w + 2), np.int32)
-    framed[1:-1, 1:-1] = ids
-    flat = framed.ravel()
-    sx, sy = start[:, 0].astype(np.float32), start[:, 1].astype(np.float32)
-    dx, dy = direction[:, 0].astype(np.float32), direction[:, 1].astype(np.float32)
-    want = region.astype(np.int32)
-    while alive.size and t <= max_len:
-        xf = sx[alive] + np.float32(t) * dx[alive]
-        yf = sy[alive] + np.float32(t) * dy[alive]
-        xi = np.clip(np.rint(xf), -1, w).astype(np.int64)
-        yi = np.clip(np.rint(yf), -1, h).astype(np.int64)
-        value = flat[(yi + 1) * (w + 2) + xi + 1]
-        done = value != want[alive]
-        pos = np.stack([xf, yf], 1) if score is not None and done.any() else None
-        idx = alive[done]
-        est = np.full(idx.size, t - step / 2, np.float32)
-        if score is not None and idx.size:
-            t0 = max(t - step, 0.0)
-            f1 = _bilinear(score, start[idx] + t0 * direction[idx]) * sign[idx]
-            f2 = _bilinear(score, pos[done]) * sign[idx]
+    idx = np.nonzero(out_at >= 0)[0]
+    if idx.size:
+        t64 = np.array(ts)[out_at[idx]]
+        tt = t64.astype(np.float32)
+        xr = np.minimum(np.maximum(np.rint(sx[idx] + tt * dx[idx]), -1), w)
+        yr = np.minimum(np.maximum(np.rint(sy[idx] + tt * dy[idx]), -1), h)
+        where[idx, 0], where[idx, 1] = yr, xr
+        reached[idx] = framed[yr.astype(np.intp) + pad, xr.astype(np.intp) + pad]
+        est = (t64 - step / 2).astype(np.float32)
+        if score is not None:
+            t0 = np.maximum(t64 - step, 0.0)
+            f1 = _bilinear(score, start[idx] + t0.astype(direction.dtype)[:, None] * direction[idx]) * sign[idx]
+            f2 = _bilinear(score, np.stack([sx[idx] + tt * dx[idx], sy[idx] + tt * dy[idx]], 1)) * sign[idx]
             cross = (f1 > 0) & (f2 < 0)
             frac = np.where(cross, f1 / np.where(cross, f1 - f2, 1.0), 0.5)
-            est = np.where(cross, t0 + (t - t0) * frac, est).astype(np.float32)
+            est = np.where(cross, t0.astype(np.float32) + (t64 - t0).astype(np.float32) * frac, est)
         length[idx] = est
-        reached[idx] = value[done]
-        where[idx, 0], where[idx, 1] = yi[done], xi[done]
-        if t > step:
-            back = np.float32(t - step)
-            last[idx, 0] = np.clip(np.rint(sy[idx] + back * dy[idx]), -1, h)
-            last[idx, 1] = np.clip(np.rint(sx[idx] + back * dx[idx]), -1, w)
-        alive = alive[~done]
-        t += step
-    censored = reached == 0
-    length[np.isnan(length)] = max_len
-    return length, censored, reached, where, last
+        later = t64 > step
+        il, back = idx[later], (t64[later] - step).astype(np.float32)
+        last[il, 0] = np.minimum(np.maximum(np.rint(sy[il] + back * dy[il]), -1), h)
+        last[il, 1] = np.minimum(np.maximum(np.rint(sx[il] + back * dx[il]), -1), w)
+    return length, reached == 0, reached, where, last
 
 
 def thickness_samples(ids: np.ndarray, bnd: Boundary, max_len: float, per_segment: int = 32,
@@ -322,8 +418,9 @@ def thickness_samples(ids: np.ndarray, bnd: Boundary, max_len: float, per_segmen
     With the colour ``score`` field (float32 H×W, > 0 for white) and the regions' ``colour``
     the boundary points and the exits are placed sub-pixel at the score's zero crossings."""
     keep = pick_per_group(bnd.segment, per_segment, seed)
-    p, q, ia, ib = bnd.p[keep], bnd.q[keep], bnd.a[keep], bnd.b[keep]
-    normal = bnd.normal[keep]
+    p, q = np.take(bnd.p, keep, axis=0), np.take(bnd.q, keep, axis=0)  # (rows: faster than [keep])
+    ia, ib = bnd.a[keep], bnd.b[keep]
+    normal = np.take(bnd.normal, keep, axis=0)
     seg = bnd.segment[keep]
     point = ((p + q)[:, ::-1] / 2.0).astype(np.float32)
     sign_a = sign_b = None

@@ -84,17 +84,22 @@ def reject_highlights_shadows(lightness: np.ndarray, mask: np.ndarray, shadow: f
     """
     if not mask.any():
         return mask
-    step = max(1, int(mask.sum()) // 50000)
-    median = float(np.median(lightness[mask][::step]))
-    keep = (lightness >= shadow * median) & (lightness <= min(97.0, highlight * median))
+    inside = np.flatnonzero(mask)  # everything is decided on the object's pixels only
+    step = max(1, len(inside) // 50000)
+    light = lightness.ravel()[inside]
+    median = float(np.median(light[::step]))
+    keep = (light >= shadow * median) & (light <= min(97.0, highlight * median))
     if rgb is not None:
-        r, g, b = cv2.split(rgb)
-        top = cv2.max(cv2.max(r, g), b)
-        spread = cv2.subtract(top, cv2.min(cv2.min(r, g), b))
+        colours = np.take(rgb.reshape(-1, 3), inside, axis=0)  # (np.take: faster than [inside])
+        r, g, b = colours[:, 0], colours[:, 1], colours[:, 2]
+        top = np.maximum(np.maximum(r, g), b)
+        spread = top - np.minimum(np.minimum(r, g), b)
         sat = spread.astype(np.float32) / np.maximum(top, 1).astype(np.float32)
-        med_sat = float(np.median(sat[mask][::step]))
-        keep &= ~((lightness > median) & (sat < washed * med_sat))
-    return mask & keep
+        med_sat = float(np.median(sat[::step]))
+        keep &= ~((light > median) & (sat < washed * med_sat))
+    out = np.zeros(mask.shape, bool)
+    out.ravel()[inside] = keep
+    return out
 
 
 @dataclass
@@ -109,6 +114,15 @@ class ColourModel:
     means: np.ndarray
 
 
+def _mahalanobis(d: np.ndarray, inv: np.ndarray) -> np.ndarray:
+    """Σ_ij d_ni · inv_ij · d_nj per row of ``d`` (n×k), the terms added in the order
+    (i, j) = (0, 0), (0, 1), …, as ``np.einsum("ni,ij,nj->n", d, inv, d)`` adds them (same
+    bits, twice as fast)."""
+    k = d.shape[1]
+    dt = np.ascontiguousarray(d.T)
+    return ((dt[:, None, :] * inv[:, :, None]) * dt[None, :, :]).reshape(k * k, -1).sum(0)
+
+
 def fit_two_gaussians(x: np.ndarray, iterations: int = 25, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """EM for a 2-component full-covariance Gaussian mixture on samples ``x`` (n×k).
 
@@ -120,25 +134,23 @@ def fit_two_gaussians(x: np.ndarray, iterations: int = 25, seed: int = 0) -> tup
     centred = x - x.mean(0)
     _, _, vt = np.linalg.svd(centred[:: max(1, n // 5000)], full_matrices=False)
     proj = centred @ vt[0]
-    resp = np.stack([proj <= np.median(proj), proj > np.median(proj)], 1).astype(np.float64)
+    middle = np.median(proj)
+    resp = np.stack([proj <= middle, proj > middle], 1).astype(np.float64)
     eye = np.eye(k) * 1e-3
     for _ in range(iterations):
         nk = resp.sum(0) + 1e-9
         weights = nk / n
         means = (resp.T @ x) / nk[:, None]
         covs = np.empty((2, k, k))
-        for j in range(2):
-            d = x - means[j]
-            covs[j] = (resp[:, j, None] * d).T @ d / nk[j] + eye
         logp = np.empty((n, 2))
         for j in range(2):
             d = x - means[j]
+            covs[j] = (resp[:, j, None] * d).T @ d / nk[j] + eye
             inv = np.linalg.inv(covs[j])
-            maha = np.einsum("ni,ij,nj->n", d, inv, d)
-            logp[:, j] = np.log(weights[j]) - 0.5 * (maha + np.log(np.linalg.det(covs[j])))
-        logp -= logp.max(1, keepdims=True)
+            logp[:, j] = np.log(weights[j]) - 0.5 * (_mahalanobis(d, inv) + np.log(np.linalg.det(covs[j])))
+        logp -= np.maximum(logp[:, 0], logp[:, 1])[:, None]  # (= logp.max(1): faster for two columns)
         new = np.exp(logp)
-        new /= new.sum(1, keepdims=True)
+        new /= (new[:, 0] + new[:, 1])[:, None]
         if np.abs(new - resp).max() < 1e-4:
             resp = new
             break
@@ -147,17 +159,26 @@ def fit_two_gaussians(x: np.ndarray, iterations: int = 25, seed: int = 0) -> tup
 
 
 def fit_colour_model(features: np.ndarray, lightness: np.ndarray, max_samples: int = 1500,
-                     seed: int = 0) -> ColourModel | None:
+                     seed: int = 0, where: np.ndarray | None = None) -> ColourModel | None:
     """Fit the two colour clusters on a sample of object pixels.
 
     ``features`` is n×k (chroma, or shading-free lightness for grey photos), ``lightness``
     the n lightness values (to name the darker cluster "black"). None with too few pixels.
+    With ``where`` (bool H×W), ``features`` is H×W×k and ``lightness`` H×W: the same as
+    passing ``features[where]`` and ``lightness[where]``, without gathering every pixel.
     """
-    n = len(features)
+    if where is not None:
+        rows = np.flatnonzero(where)
+        features, lightness = features.reshape(-1, features.shape[-1]), lightness.ravel()
+        n = len(rows)
+    else:
+        n = len(features)
     if n < 50:
         return None
     rng = np.random.default_rng(seed)
     pick = rng.choice(n, size=min(n, max_samples), replace=False)
+    if where is not None:
+        pick = rows[pick]
     x = features[pick].astype(np.float64)
     weights, means, covs = fit_two_gaussians(x)
     if min(weights) < 0.03:
@@ -198,10 +219,13 @@ def colour_features(rgb: np.ndarray, light: np.ndarray, grey: bool, shading_px: 
         values = cv2.LUT(rgb, _LINEAR.reshape(1, 256))  # rendering mixes in linear light
     else:
         values = rgb.astype(np.float32) * np.float32(1 / 255)
-    r, _, b = cv2.split(values)
     total = cv2.transform(values, np.ones((1, 3), np.float32))
     scale = np.float32(100.0) / (total + np.float32(1e-2))
-    return cv2.merge([cv2.multiply(r, scale), cv2.multiply(b, scale), detail.astype(np.float32)])
+    out = np.empty(values.shape, np.float32)  # (r, b) · scale and the detail, channel by channel
+    np.multiply(values[..., 0], scale, out=out[..., 0])
+    np.multiply(values[..., 2], scale, out=out[..., 1])
+    out[..., 2] = detail
+    return out
 
 
 def colour_score(features: np.ndarray, model: ColourModel) -> np.ndarray:

@@ -19,7 +19,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from layercode import codec
-from layercode.decode.levels import two_levels
+from layercode.decode.levels import two_levels_rows
 from layercode.decode.ratios import Edges
 
 
@@ -280,23 +280,30 @@ def layer_profile(graph: Graph, walk: tuple[int, ...]) -> tuple[np.ndarray, np.n
     return thick, s
 
 
+def _marker_scores_rows(thick: np.ndarray, median: np.ndarray, first_cut: float, window: int) -> np.ndarray:
+    """:func:`_marker_scores` of each row of ``thick`` (K×n, NaN past a row's end) with its
+    ``median`` (K,): float K×n."""
+    k, n = thick.shape
+    good = np.isfinite(thick)
+    usable = good & (np.where(good, thick, np.inf) - median[:, None] < first_cut)
+    padded = np.full((k, n + 2 * window), np.inf)
+    padded[:, window: window + n] = np.where(usable, thick, np.inf)
+    near = np.sort(np.lib.stride_tricks.sliding_window_view(padded, 2 * window + 1, axis=1), axis=2)
+    cum = np.zeros((k, n + 1), np.int64)
+    np.cumsum(usable, axis=1, out=cum[:, 1:])
+    at = np.arange(n)
+    count = cum[:, np.minimum(n, at + window + 1)] - cum[:, np.maximum(0, at - window)]
+    level = np.take_along_axis(near, np.minimum(count // 4, 2 * window)[..., None], 2)[..., 0]
+    return np.where(good & (count >= 3), thick - level, -np.inf)
+
+
 def _marker_scores(thick: np.ndarray, median: float, first_cut: float, window: int) -> list[float]:
     """Each layer's log thickness above its local thin-layer level: the 25th percentile
     (lower of the sorted values at index count // 4) of the layers within ``window`` that are
     not marker-like on the raw profile (``thick − median < first_cut``); −inf where the
     layer is unmeasured or fewer than 3 neighbours are usable."""
-    n = len(thick)
-    good = np.isfinite(thick)
-    usable = good & (np.where(good, thick, np.inf) - median < first_cut)
-    padded = np.full(n + 2 * window, np.inf)
-    padded[window: window + n] = np.where(usable, thick, np.inf)
-    near = np.sort(np.lib.stride_tricks.sliding_window_view(padded, 2 * window + 1), axis=1)
-    cum = np.r_[0, np.cumsum(usable)]
-    at = np.arange(n)
-    count = cum[np.minimum(n, at + window + 1)] - cum[np.maximum(0, at - window)]
-    level = near[at, np.minimum(count // 4, 2 * window)]
-    score = np.where(good & (count >= 3), thick - level, -np.inf)
-    return score.tolist()
+    thick = np.asarray(thick, float)
+    return _marker_scores_rows(thick[None], np.array([median], float), first_cut, window)[0].tolist()
 
 
 def strings_in_walk(graph: Graph, walk: tuple[int, ...], rule: "StepRule", window: int = 4,
@@ -315,58 +322,97 @@ def strings_in_walk(graph: Graph, walk: tuple[int, ...], rule: "StepRule", windo
     both stand out by at least (cut − log M / 2), with no layer between them standing out
     by more than the cut — a single noisy marker then does not lose the string.
     """
-    n = len(walk)
-    if n < 4 or (pair_length is not None and n < pair_length + 2):
-        return []  # too short for any string (of that length)
-    thick, s = layer_profile(graph, walk)
-    mu = rule.log_m
-    cut = rule.marker_cut
-    t = [float(v) for v in thick]
-    good = [math.isfinite(v) for v in t]
-    vals = sorted(v for v, g in zip(t, good) if g)
-    if not vals:
-        return []
-    median = vals[len(vals) // 2]
-    # first guess of markers from the raw profile, then a local baseline without them
-    score = _marker_scores(np.asarray(thick, float), median, cut - mu / 2, window)
-    out = []
+    return strings_in_walks(graph, [walk], rule, window, pair_length)[0]
 
-    def emit(i, j):
-        steps = s[i + 2: j]  # ratios between the non-marker layers i+1 … j-1
-        if len(steps) < 2 or not np.isfinite(steps).all():
-            return
-        if not rule.levels:
-            bits = "".join("1" if abs(v) >= mu / 2 else "0" for v in steps)
-            out.append((walk[i + 1: j + 1], bits, tuple(float(v) for v in steps)))
-            return
-        layers = np.asarray(thick[i + 1: j], float)
-        if not np.isfinite(layers).all():
-            return
-        z, margin, contrast = two_levels(layers, 1)
-        if not np.isfinite(contrast):
-            return
-        # the bits' margins are handed on as ratios of the same margin: |v| = (1 ± m)·log M/2
-        change = z[1:] != z[:-1]
-        m = np.minimum(np.minimum(margin[:-1], margin[1:]), 1.0)
-        pseudo = (mu / 2) * (1 + np.where(change, m, -m)) * np.where(np.asarray(steps) < 0, -1.0, 1.0)
-        bits = "".join("1" if ch else "0" for ch in change)
-        out.append((walk[i + 1: j + 1], bits, tuple(float(v) for v in pseudo)))
 
-    if pair_length is None:
-        prev = -1  # the start region is the first marker
-        for i in range(n):
-            if score[i] >= cut:
-                emit(prev, i)
-                prev = i
+def strings_in_walks(graph: Graph, walks: list[tuple[int, ...]], rule: "StepRule", window: int = 4,
+                     pair_length: int | None = None) -> list[list]:
+    """:func:`strings_in_walk` of each of ``walks``, all at once: their layer profiles side
+    by side (one row each), the level fits of all strings of one length together
+    (:func:`layercode.decode.levels.two_levels_rows`, row for row the same numbers)."""
+    out: list[list] = [[] for _ in walks]
+    need = 4 if pair_length is None else max(4, pair_length + 2)
+    rows = [r for r, w in enumerate(walks) if len(w) >= need]  # shorter: no string (of that length)
+    if not rows:
         return out
-    gap = pair_length + 2
-    for i in range(-1, n - gap):
+    mu, cut = rule.log_m, rule.marker_cut
+    sizes = np.array([len(walks[r]) for r in rows])
+    ends = np.cumsum(sizes)
+    starts = ends - sizes
+    idx = np.fromiter((d for r in rows for d in walks[r]), np.int64, int(ends[-1]))
+    # the layer profiles (see layer_profile), concatenated
+    enter = graph.ly[idx]
+    s = graph.s[idx]
+    leave = np.full(len(idx), np.nan)
+    leave[:-1] = enter[1:] - s[1:]
+    leave[ends - 1] = np.nan
+    thick = np.where(np.isfinite(enter) & np.isfinite(leave), (enter + leave) / 2,
+                     np.where(np.isfinite(enter), enter, leave))
+    last = idx[ends - 1]
+    fix = ~np.isfinite(s[ends - 1]) & np.isfinite(graph.s_end[last]) & np.isfinite(thick[ends - 2])
+    thick[ends[fix] - 1] = thick[ends[fix] - 2] + graph.s_end[last[fix]]
+    s[ends[fix] - 1] = graph.s_end[last[fix]]
+    # one row per walk, NaN past its end
+    k, n = len(rows), int(sizes.max())
+    col = np.arange(len(idx)) - np.repeat(starts, sizes)
+    row = np.repeat(np.arange(k), sizes)
+    table = np.full((k, n), np.nan)
+    table[row, col] = thick
+    good = np.isfinite(table)
+    count = good.sum(1)
+    ordered = np.sort(np.where(good, table, np.inf), axis=1)
+    median = np.where(count > 0, ordered[np.arange(k), np.minimum(count // 2, n - 1)], 0.0)
+    # first guess of markers from the raw profile, then a local baseline without them
+    score = _marker_scores_rows(table, median, cut - mu / 2, window)
+    # the candidate strings (walk, i, j) between markers i and j (−1: the start region)
+    cand: list[tuple[int, int, int]] = []
+    if pair_length is None:
+        for r, marks in enumerate((score >= cut).tolist()):
+            prev = -1
+            for i, marked in enumerate(marks):
+                if marked:
+                    cand.append((r, prev, i))
+                    prev = i
+    else:
+        gap = pair_length + 2
+        strong = np.zeros((k, n + 1), np.int64)
+        np.cumsum(score >= cut, axis=1, out=strong[:, 1:])
+        i = np.arange(-1, n - gap)
         j = i + gap
-        if i >= 0 and score[i] < cut - mu / 2:
+        ends_ok = (score[:, j] >= cut - mu / 2) & ((i < 0) | (score[:, np.maximum(i, 0)] >= cut - mu / 2))
+        clear = strong[:, j] - strong[:, i + 1] == 0  # no layer between stands out by the cut
+        ok = ends_ok & clear & (j[None, :] < sizes[:, None])
+        cand = [(r, int(i[c]), int(j[c])) for r, c in zip(*np.nonzero(ok))]
+    found: list = [None] * len(cand)
+    by_length: dict[int, list[int]] = defaultdict(list)
+    for c, (r, i, j) in enumerate(cand):
+        if j - i - 2 >= 2:  # at least two ratios between the non-marker layers
+            by_length[j - i].append(c)
+    for length, group in by_length.items():
+        base = np.array([starts[cand[c][0]] + cand[c][1] for c in group])
+        steps = s[base[:, None] + 2 + np.arange(length - 2)]  # ratios between layers i+1 … j-1
+        ok = np.isfinite(steps).all(1)
+        if not rule.levels:
+            strong_bits = np.abs(steps) >= mu / 2
+            for c, keep, b, v in zip(group, ok.tolist(), strong_bits.tolist(), steps.tolist()):
+                if keep:
+                    found[c] = ("".join("1" if x else "0" for x in b), tuple(v))
             continue
-        if score[j] < cut - mu / 2 or any(score[k] >= cut for k in range(i + 1, j)):
-            continue
-        emit(i, j)
+        layers = thick[base[:, None] + 1 + np.arange(length - 1)]
+        ok &= np.isfinite(layers).all(1)
+        at = np.nonzero(ok)[0]
+        z, margin, contrast = two_levels_rows(layers[at])
+        # the bits' margins are handed on as ratios of the same margin: |v| = (1 ± m)·log M/2
+        change = z[:, 1:] != z[:, :-1]
+        m = np.minimum(np.minimum(margin[:, :-1], margin[:, 1:]), 1.0)
+        pseudo = (mu / 2) * (1 + np.where(change, m, -m)) * np.where(steps[at] < 0, -1.0, 1.0)
+        for a, fine, b, v in zip(at.tolist(), np.isfinite(contrast).tolist(), change.tolist(), pseudo.tolist()):
+            if fine:
+                found[group[a]] = ("".join("1" if x else "0" for x in b), tuple(v))
+    for (r, i, j), got in zip(cand, found):
+        if got is not None:
+            walk = walks[rows[r]]
+            out[rows[r]].append((walk[i + 1: j + 1], got[0], got[1]))
     return out
 
 
@@ -421,7 +467,7 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
                   delta: float = 0.35, max_pairs: int = 130, min_paths: int = 64, agree: float = 0.8,
                   min_starts: int = 3, max_paths: int = 2000, max_tries: int = 8,
                   max_expansions: int = 40000, pair_length: int | None = None,
-                  taken_out: list | None = None) -> tuple[dict[int, list[Path]], int]:
+                  taken_out: list | None = None, chunk: int = 64) -> tuple[dict[int, list[Path]], int]:
     """Walk from every start crossing in turn (round robin), cut each walk into the strings
     between its markers and group the framed strings by data length (only lengths
     ``accept`` allows; ``pair_length`` when the length is known, see :func:`strings_in_walk`).
@@ -430,7 +476,8 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
 
     Early termination: once ``min_paths`` strings of one length from ``min_starts`` distinct
     starts are in and every bit agrees at ``agree`` or more, stop. Returns (paths by length,
-    walks examined).
+    walks examined). The walks of a round are cut into strings ``chunk`` at a time
+    (:func:`strings_in_walks`); the result does not depend on ``chunk``.
     """
     budget = [max_expansions]
     walks = [walks_from(graph, d, delta, 2 * max_pairs + 8, budget) for d, _ in starts]
@@ -440,37 +487,53 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
     walked: set[tuple[int, ...]] = set()
     examined = 0
     next_check = min_paths
+    kept = 0  # strings grouped so far
     while walks and examined < max_paths:
         alive = []
-        for w in walks:
-            taken = next(w, None)
-            if taken is None:
-                continue
-            tries[id(w)] += 1
-            if tries[id(w)] < max_tries:
-                alive.append(w)
-            examined += 1
-            if taken in walked:
-                continue  # a random walk that repeats an earlier one holds no new string
-            walked.add(taken)
-            if taken_out is not None:
-                taken_out.append(taken)
-            for crossings, bits, values in strings_in_walk(graph, taken, rule, pair_length=pair_length):
-                if crossings in seen:
+        first = 0
+        while first < len(walks):
+            # the next walks of the round, then their strings all at once: the walks do not
+            # depend on the strings (a stop part-way through a chunk leaves the rest unused,
+            # so the chunks shrink as the next agreement check comes near)
+            to_check = next_check - max(map(len, groups.values()), default=0)
+            per_walk = (kept + 1) / (examined + 4)
+            size = int(min(chunk, max(4, 0.5 * to_check / per_walk)))
+            got = []
+            for w in walks[first: first + size]:
+                taken = next(w, None)
+                if taken is None:
                     continue
-                seen.add(crossings)
-                path = make_path(graph, crossings, bits, values, taken[0])
-                data = path.data_bits
-                if data is None or not accept(len(data)):
-                    continue
-                group = groups[len(data)]
-                group.append(path)
-                if len(group) >= next_check:
-                    if len({p.start for p in group}) >= min_starts:
-                        _, agreement = majority([p.data_bits for p in group], start_weights(group))
-                        if min(agreement) >= agree:
-                            return dict(groups), examined
-                    next_check *= 2
+                tries[id(w)] += 1
+                if tries[id(w)] < max_tries:
+                    alive.append(w)
+                got.append(taken)
+            fresh = list(dict.fromkeys(t for t in got if t not in walked))
+            strings = dict(zip(fresh, strings_in_walks(graph, fresh, rule, pair_length=pair_length)))
+            for taken in got:
+                examined += 1
+                if taken in walked:
+                    continue  # a random walk that repeats an earlier one holds no new string
+                walked.add(taken)
+                if taken_out is not None:
+                    taken_out.append(taken)
+                for crossings, bits, values in strings[taken]:
+                    if crossings in seen:
+                        continue
+                    seen.add(crossings)
+                    path = make_path(graph, crossings, bits, values, taken[0])
+                    data = path.data_bits
+                    if data is None or not accept(len(data)):
+                        continue
+                    group = groups[len(data)]
+                    group.append(path)
+                    kept += 1
+                    if len(group) >= next_check:
+                        if len({p.start for p in group}) >= min_starts:
+                            _, agreement = majority([p.data_bits for p in group], start_weights(group))
+                            if min(agreement) >= agree:
+                                return dict(groups), examined
+                        next_check *= 2
+            first += size
         walks = alive
     return dict(groups), examined
 
@@ -480,8 +543,8 @@ def strings_of_length(graph: Graph, walks: list[tuple[int, ...]], rule: StepRule
     (see :func:`strings_in_walk`); used once the open search has proposed a length."""
     seen: set[tuple[int, ...]] = set()
     out = []
-    for taken in walks:
-        for crossings, bits, values in strings_in_walk(graph, taken, rule, pair_length=data_bits + 2):
+    for taken, strings in zip(walks, strings_in_walks(graph, walks, rule, pair_length=data_bits + 2)):
+        for crossings, bits, values in strings:
             if crossings in seen:
                 continue
             seen.add(crossings)
