@@ -203,7 +203,8 @@ def test_two_refused_readings_of_the_same_bits_are_taken_together(monkeypatch):
             False, bits=graph_bits, reason="graph refused (forced)", confidence=0.4,
             detail={"paths": paths} if kw.get("keep_detail") else None))
         monkeypatch.setattr(readers, "_scan", lambda photo, options: (None, {
-            "voted": scan_bits, "margin": scan_margin, "reason": "scan refused (forced)"}))
+            "voted": scan_bits, "margin": scan_margin, "agreement": 0.9, "exact": 2, "share": 1.0,
+            "reason": "scan refused (forced)"}))
         return readers.read_tag(photo, "both", bits=8, check="crc8")
 
     agreed = run(BITS, BITS, 0.5)
@@ -217,7 +218,9 @@ def test_two_refused_readings_of_the_same_bits_are_taken_together(monkeypatch):
     # the graph voted otherwise, but two of its start crossings read the scan's vote exactly
     other = BITS[::-1]
     assert run(other, BITS, 0.5, [BITS, BITS, other]).found
-    assert run(other, BITS, 0.5, [BITS, BITS, other]).bits == BITS
+    taken = run(other, BITS, 0.5, [BITS, BITS, other])
+    assert taken.bits == BITS and abs(taken.confidence - 0.9 * 1.0 * 0.75 * 1.0) < 1e-3  # the scan's vote
+    assert agreed.confidence == 0.675  # the larger of the two votes' confidences (the graph's: 0.4)
     assert not run(other, BITS, 0.5, [BITS, other, other]).found       # one start only
     assert not run(other, BITS, 0.1, [BITS, BITS, BITS]).found         # the scan's vote too weak
     assert not run(other, broken, 0.5, [broken, broken]).found         # exact, but the check fails

@@ -25,7 +25,7 @@ import numpy as np
 from layercode import codec
 from layercode.decode import ratios, regions, segment, walk
 from layercode.decode.io import MAX_PIXELS, Photo, photo_from_array, read_photo, resize_by
-from layercode.decode.result import DecodeResult
+from layercode.decode.result import DecodeResult, vote_confidence
 from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
 __all__ = ["decode_image", "decode_file", "DecodeResult", "Settings", "read_photo", "photo_from_array"]
@@ -288,7 +288,7 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
         v = walk.vote(groups[length], log_m)
         payload = decode_payload(v.bits, fmt)
         share = v.starts / total_starts
-        conf = v.min_agreement * min(1.0, 0.5 + v.min_margin) * (1 - 0.5 ** v.exact) * min(1.0, 1.5 * share)
+        conf = vote_confidence(v.min_agreement, v.min_margin, v.exact, share)
         cand = (payload.check != "failed", conf, length, fmt, v, payload, share)
         if best is None or cand[:2] > best[:2]:
             best = cand

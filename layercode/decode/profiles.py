@@ -58,8 +58,22 @@ def seed_points(mask: np.ndarray, count: int, border_px: float = 2.0) -> np.ndar
     return np.stack([xs * spacing + off, ys * spacing + off], 1).astype(np.float32)
 
 
+class _Rows:
+    """Rows stored end to end, row ``r`` at ``offsets[r]:offsets[r + 1]``."""
+
+    offsets: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.offsets) - 1
+
+    @property
+    def sizes(self) -> np.ndarray:
+        """Items per row (int64)."""
+        return np.diff(self.offsets)
+
+
 @dataclass(frozen=True)
-class Profiles:
+class Profiles(_Rows):
     """Profiles stored end to end: profile ``i`` is ``values[offsets[i]:offsets[i + 1]]``
     (float32, the stripe value sampled every ``step_px`` from one end of its line to the
     other) and its samples' working-px (x, y) are the same rows of ``points`` (float32 n×2);
@@ -68,14 +82,6 @@ class Profiles:
     values: np.ndarray
     points: np.ndarray
     offsets: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.offsets) - 1
-
-    @property
-    def sizes(self) -> np.ndarray:
-        """Samples per profile (int64)."""
-        return np.diff(self.offsets)
 
     def lists(self) -> tuple[list, list]:
         """(values, points) as one array per profile."""
@@ -91,7 +97,7 @@ class Profiles:
 
 
 @dataclass(frozen=True)
-class Runs:
+class Runs(_Rows):
     """Run lengths of several profiles end to end: row ``r`` has the runs
     ``lengths[offsets[r]:offsets[r + 1]]`` (px, float64) with their centres (sample index
     along the profile, float64) in the same places of ``centres``; ``offsets`` int64."""
@@ -99,14 +105,6 @@ class Runs:
     lengths: np.ndarray
     centres: np.ndarray
     offsets: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.offsets) - 1
-
-    @property
-    def sizes(self) -> np.ndarray:
-        """Runs per row (int64)."""
-        return np.diff(self.offsets)
 
     @staticmethod
     def join(parts: list) -> "Runs":

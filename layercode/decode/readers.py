@@ -14,7 +14,7 @@ from dataclasses import replace
 
 from layercode.decode import decode_image
 from layercode.decode.io import Photo
-from layercode.decode.result import DecodeResult
+from layercode.decode.result import DecodeResult, vote_confidence
 from layercode.payload import decode_payload, format_for
 
 READERS = ("both", "scan", "graph")
@@ -78,7 +78,10 @@ def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeRes
             stages["reader"] = "both agreeing"
             stages["graph_reason"] = result.reason
             stages["graph_bits"] = result.bits
+            confidence = vote_confidence(scan_stages.get("agreement", 0.0), scan_stages["margin"],
+                                         scan_stages.get("exact", 0), scan_stages.get("share", 0.0))
             return replace(result, found=True, bits=voted, id=payload.id, check=payload.check, reason="",
+                           confidence=round(max(confidence, result.confidence if result.bits == voted else 0.0), 3),
                            format=fmt.to_dict(), seconds=result.seconds + seconds, stages=stages)
     return replace(result, seconds=result.seconds + seconds, stages=stages)
 

@@ -6,6 +6,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 
+def vote_confidence(agreement: float, margin: float, exact: int, share: float) -> float:
+    """Confidence in [0, 1] of a bitwise vote: its weakest bit's agreement, × min(1, 0.5 +
+    the weakest bit's margin), × (1 − 2^−exact) for the independent strings (starts or
+    sites) that read exactly the voted bits, × min(1, 1.5 × the share of strings on its length)."""
+    return agreement * min(1.0, 0.5 + margin) * (1 - 0.5 ** exact) * min(1.0, 1.5 * share)
+
+
 @dataclass
 class DecodeResult:
     """What the decoder read, or why it abstained.

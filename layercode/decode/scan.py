@@ -39,6 +39,7 @@ from layercode.decode.io import Photo, photo_from_array, resize_by
 from layercode.decode.levels import two_levels
 from layercode.decode.profiles import (Runs, distinct_streamlines, level_profiles, normal_field, profile_runs,
                                        row_of, seed_points, trace_streamlines)
+from layercode.decode.result import vote_confidence
 from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
 __all__ = ["ScanSettings", "ScanResult", "Colours", "fit_colours", "stripe_width", "stripe_value", "fit_log_m",
@@ -544,7 +545,7 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
         reasons.append(f"{length} bits without a check is too short to trust")
     if reasons:
         return refuse("; ".join(reasons))
-    confidence = agreement * min(1.0, 0.5 + margin) * (1 - 0.5 ** exact) * min(1.0, 1.5 * share)
+    confidence = vote_confidence(agreement, margin, exact, share)
     x0, y0 = stages["box"][:2]
     lines, seen = [], set()
     for data, key, _, a, b, p in groups[length]:
