@@ -21,9 +21,9 @@ SUCCESSFUL = sorted((DATA / "renders" / "successful").glob("*.png"))
 FAILED = sorted((DATA / "renders" / "failed").glob("*.png"))
 JPEG_SAMPLE = sorted((DATA / "jpeg").glob("*.jpg"))[::20]  # 75 fixed images
 
-FLOOR_SUCCESSFUL = 6   # measured 6 (default reader: profile reader, then the graph decoder)
+FLOOR_SUCCESSFUL = 7   # measured 7 (default reader: profile reader, then the graph decoder)
 FLOOR_FAILED = 1       # measured 1
-FLOOR_JPEG = 46        # measured 47 of the 75; one image of slack for floating-point differences
+FLOOR_JPEG = 48        # measured 49 of the 75; one image of slack for floating-point differences
 
 
 def need(files):
