@@ -44,6 +44,18 @@ def run_set(name: str, files: list[Path], hint: bool, verbose: bool, reader: str
     return tally
 
 
+def _s(seconds: float | None) -> str:
+    return "–" if seconds is None else f"{seconds:.3f} s"
+
+
+def _line(name: str, stats: dict) -> str:
+    return (f"{name:>10}: {stats['images']:5d} images  correct {stats['correct']:5d}  "
+            f"misread {stats['misread']:4d}  refused {stats['refused']:5d}  "
+            f"best-candidate right {stats['candidate_right']:4d}  "
+            f"median {_s(stats['median_s'])}  p95 {_s(stats['p95_s'])}  "
+            f"(found {_s(stats['median_found_s'])}, refused {_s(stats['median_refused_s'])})")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m layercode.bench_decode", description=__doc__.split("\n")[0])
     parser.add_argument("--sets", default="successful,failed,jpeg", help="comma list of: successful, failed, jpeg")
@@ -59,7 +71,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args.data.is_dir():
         print(f"error: the paper data folder {args.data} is absent", file=sys.stderr)
         return 2
-    total = {"images": 0, "correct": 0, "misread": 0, "refused": 0}
+    from layercode.benchstats import Tally
+
+    total, renders = Tally("all"), Tally("renders")  # the renders: all 2048²
     started = time.perf_counter()
     for name in args.sets.split(","):
         if name not in SETS:
@@ -67,23 +81,24 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         folder, pattern = SETS[name]
         files = sorted((args.data / folder).glob(pattern))[:: max(1, args.step) if name == "jpeg" else 1][: args.limit]
-        stats = run_set(name, files, not args.no_hint, args.verbose, args.reader).to_dict()
-        for k in total:
-            total[k] += stats[k]
+        tally = run_set(name, files, not args.no_hint, args.verbose, args.reader)
+        total.merge(tally)
+        if name != "jpeg":
+            renders.merge(tally)
+        print(json.dumps(tally.to_dict()) if args.json else _line(name, tally.to_dict()), flush=True)
+    for tally in ([renders] if renders.total else []) + [total]:
+        stats = tally.to_dict()
         if args.json:
             print(json.dumps(stats))
         else:
-            print(f"{name:>10}: {stats['images']:5d} images  correct {stats['correct']:5d}  "
-                  f"misread {stats['misread']:4d}  refused {stats['refused']:5d}  "
-                  f"best-candidate right {stats['candidate_right']:4d}  "
-                  f"median {stats['median_s']:.3f} s  p95 {stats['p95_s']:.3f} s  "
-                  f"(found {stats['median_found_s']:.3f} s, refused {stats['median_refused_s']:.3f} s)", flush=True)
-    n = max(total["images"], 1)
-    summary = (f"{'all':>10}: {total['images']:5d} images  correct {total['correct']:5d} "
-               f"({100 * total['correct'] / n:.1f} %)  misread {total['misread']} "
-               f"({100 * total['misread'] / n:.2f} %)  refused {total['refused']}  "
-               f"[{time.perf_counter() - started:.0f} s wall]")
-    print(json.dumps({"set": "all", **total}) if args.json else summary)
+            n = max(stats["images"], 1)
+            print(f"{tally.name:>10}: {stats['images']:5d} images  correct {stats['correct']:5d} "
+                  f"({100 * stats['correct'] / n:.1f} %)  misread {stats['misread']} "
+                  f"({100 * stats['misread'] / n:.2f} %)  refused {stats['refused']}  "
+                  f"median {_s(stats['median_s'])}  (found {_s(stats['median_found_s'])}, "
+                  f"refused {_s(stats['median_refused_s'])})")
+    if not args.json:
+        print(f"[{time.perf_counter() - started:.0f} s wall]")
     return 0
 
 

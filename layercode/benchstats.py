@@ -13,6 +13,10 @@ def percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, max(0, round(q / 100 * (len(ordered) - 1))))]
 
 
+def _or_none(value: float) -> float | None:
+    return None if value != value else value  # NaN (no images) → null in JSON
+
+
 @dataclass
 class Tally:
     """Outcomes of one benchmark set. ``seconds`` per image (decode time, file reading
@@ -41,6 +45,16 @@ class Tally:
             else:
                 self.misread += 1
 
+    def merge(self, other: "Tally") -> None:
+        """Add ``other``'s images to this tally."""
+        self.read += other.read
+        self.misread += other.misread
+        self.refused += other.refused
+        self.candidate_right += other.candidate_right
+        self.seconds += other.seconds
+        self.read_seconds += other.read_seconds
+        self.refused_seconds += other.refused_seconds
+
     @property
     def total(self) -> int:
         return self.read + self.misread + self.refused
@@ -51,9 +65,9 @@ class Tally:
     def to_dict(self) -> dict:
         return {"set": self.name, "images": self.total, "correct": self.read, "misread": self.misread,
                 "refused": self.refused, "candidate_right": self.candidate_right,
-                "median_s": self.percentile(50), "p95_s": self.percentile(95),
-                "median_found_s": percentile(self.read_seconds, 50),
-                "median_refused_s": percentile(self.refused_seconds, 50)}
+                "median_s": _or_none(self.percentile(50)), "p95_s": _or_none(self.percentile(95)),
+                "median_found_s": _or_none(percentile(self.read_seconds, 50)),
+                "median_refused_s": _or_none(percentile(self.refused_seconds, 50))}
 
     def line(self) -> str:
         return (f"{self.name:<28} {self.total:>5} images: {self.read:>5} read, {self.misread:>3} misread, "

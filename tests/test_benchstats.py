@@ -34,3 +34,13 @@ def test_run_set_reads_an_authors_render():
     tally = bench_decode.run_set("successful", files, hint=True, verbose=False)
     assert (tally.total, tally.read, tally.misread) == (1, 1, 0)
     assert tally.candidate_right == 1 and len(tally.read_seconds) == 1
+
+
+def test_tallies_merge():
+    a, b = Tally("a"), Tally("b")
+    a.add(True, True, 0.1)
+    b.add(False, False, 0.3, candidate_right=True)
+    b.add(True, False, 0.2)
+    a.merge(b)
+    assert (a.total, a.read, a.misread, a.refused, a.candidate_right) == (3, 1, 1, 1, 1)
+    assert sorted(a.seconds) == [0.1, 0.2, 0.3] and a.refused_seconds == [0.3]
