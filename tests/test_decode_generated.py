@@ -68,3 +68,31 @@ def test_rendered_shape_without_tag_is_refused():
     photo = render.render_photo(mesh, np.array([mesh.bounds[0][2], mesh.bounds[1][2]]), [(200, 90, 90)], size=512)
     result = decode_image(photo)
     assert not result.found and result.id is None
+
+
+def test_a_misframed_string_that_passes_the_crc_on_a_minority_length_is_refused():
+    """A real mesh (3 copies of 24 bits + crc8, length not given) where the graph decoder's
+    best-supported length is right but its vote fails the CRC, while a string two layers
+    short — read by 23 % of the starts, with a bit at 0.10 of the threshold — passes the
+    CRC-8 by chance (1 in 256). On a minority length the vote must hold as a raw one."""
+    import gzip
+    from pathlib import Path
+
+    render = pytest.importorskip("layercode.render")
+    trimesh = pytest.importorskip("trimesh")
+    from layercode.decode import photo_from_array
+    from layercode.decode.readers import read_tag
+    from layercode.mesh import extent_along, longest_axis
+    from layercode.payload import PayloadFormat
+
+    path = (Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
+            / "VoronDesign__Voron-Trident__STLs__Gantry__ba_drive_units__a_stepper_upper.ply.gz")
+    if not path.exists():
+        pytest.skip(f"the shared meshes are absent ({path.parent})")
+    mesh = trimesh.load(gzip.open(path), file_type="ply")
+    axis = longest_axis(mesh)
+    low, high = extent_along(mesh, axis)
+    plan = make_plan(high - low, 10_000_037, PayloadFormat(bits=24, check="crc8"), copies=3, axis=axis)
+    rgba = render.render_plan(mesh, plan, view=(52.77691400367265, 3.2397851183559077), size=2048)
+    result = read_tag(photo_from_array(rgba[..., :3], rgba[..., 3]))
+    assert not result.found or result.id == 10_000_037, f"misread {result.id}"

@@ -300,8 +300,10 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     stages.update(min_agreement=round(v.min_agreement, 3), share=round(share, 3), vote_starts=v.starts,
                   exact_starts=v.exact, exact_markers=v.exact_markers,
                   min_margin=round(v.min_margin, 3), orientation=round(v.orientation, 3))
-    checked = not fmt.is_raw
-    need_exact = settings.checked_exact if checked else settings.accept_exact
+    # check bits vouch for the bits; but on a length most starts did not read, a misframed
+    # string passes a CRC-8 one time in 256: there the vote must also hold as a raw one
+    checked = not fmt.is_raw and share >= settings.accept_share
+    need_exact = settings.checked_exact if not fmt.is_raw else settings.accept_exact
     need_agree = settings.checked_agreement if checked else settings.accept_agreement
     need_margin = settings.checked_margin if checked else settings.accept_margin
     reasons = []
@@ -313,12 +315,12 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
         reasons.append(f"a bit is uncertain (agreement {v.min_agreement:.2f})")
     if v.min_margin < need_margin:
         reasons.append(f"a bit's thickness ratio is too close to the threshold (margin {v.min_margin:.2f})")
-    if not checked and v.orientation < settings.accept_orientation:
+    if fmt.is_raw and v.orientation < settings.accept_orientation:
         reasons.append(f"paths disagree on the reading direction ({v.orientation:.0%} agree)")
     open_raw = bits is None and fmt.is_raw  # nothing but agreement vouches for the length
     if open_raw and length < settings.open_raw_min_bits:
         reasons.append(f"{length} bits without a check is too short to trust; give --bits")
-    if share < (settings.open_raw_share if open_raw else settings.checked_share if checked else settings.accept_share):
+    if share < (settings.open_raw_share if open_raw else settings.accept_share if fmt.is_raw else settings.checked_share):
         reasons.append(f"paths disagree on the length ({share:.0%} read {length} bits)")
     result.found = not reasons
     result.reason = "; ".join(reasons)

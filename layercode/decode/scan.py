@@ -536,7 +536,10 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
         reasons.append(f"only {exact} sites read exactly the voted bits")
     if agreement < settings.min_agreement:
         reasons.append(f"a bit is uncertain (agreement {agreement:.2f})")
-    if margin < (settings.min_margin if fmt.is_raw else 0.0):
+    # check bits vouch for the bits; but on a length most sites did not read, a misframed
+    # string passes a CRC-8 one time in 256: there the vote must also hold as a raw one
+    vouched = not fmt.is_raw and share >= settings.min_share
+    if margin < (0.0 if vouched else settings.min_margin):
         reasons.append(f"a bit's layers are too close to the thin/thick threshold (margin {margin:.2f})")
     need_share = settings.open_share if open_raw else settings.min_share if fmt.is_raw else settings.checked_share
     if share < need_share:
