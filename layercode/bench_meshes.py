@@ -1,4 +1,5 @@
-"""Benchmark: render real meshes from ../shared/data/meshes tagged with their index, decode them.
+"""Benchmark: render real meshes from ../shared/data/meshes tagged with their index, decode them
+(and first the generated shapes, which need no shared data).
 
 Each mesh is printed along its longest axis with 3 copies of a 24-bit ID + CRC-8 (as the
 paper's virtual evaluation does), rendered from views sampled on the sphere without the poles,
@@ -75,6 +76,35 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
     return tally, skipped
 
 
+SHAPE_VIEWS = [(30.0, 15.0), (100.0, 0.0), (200.0, 25.0), (300.0, -10.0), (60.0, 30.0), (150.0, 10.0)]
+
+
+def run_shapes(size: int = 768, verbose: bool = False, reader: str = "both"):
+    """The generated shapes (vase, bracket, sphere, cheese wedge), 2 copies of ID 7654321 with
+    crc8, from :data:`SHAPE_VIEWS`, decoded without a length hint: a Tally per shape."""
+    from layercode import shapes
+    from layercode.benchstats import Tally
+    from layercode.decode import photo_from_array
+    from layercode.decode.readers import read_tag
+    from layercode.plan import make_plan
+    from layercode.render import render_plan
+
+    code, tallies = 7654321, []
+    for shape in ("vase", "bracket", "sphere", "cheese_wedge"):
+        mesh = getattr(shapes, shape)()
+        plan = make_plan(float(mesh.bounds[1][2] - mesh.bounds[0][2]), code, copies=2)
+        tally = Tally(f"{shape} {size}²")
+        for view in SHAPE_VIEWS:
+            rgba = render_plan(mesh, plan, view=view, size=size)
+            result = read_tag(photo_from_array(rgba[..., :3], rgba[..., 3]), reader)
+            tally.add(result.found, result.id == code, result.seconds)
+            if verbose:
+                print(f"  {shape} view {view[0]:.0f},{view[1]:.0f}: "
+                      f"{'refused: ' + result.reason if not result.found else result.id}", file=sys.stderr)
+        tallies.append(tally)
+    return tallies
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--limit", type=int, default=40, help="meshes (default 40)")
@@ -83,6 +113,8 @@ def main(argv=None) -> int:
     parser.add_argument("--reader", choices=("both", "scan", "graph"), default="both")
     parser.add_argument("--verbose", action="store_true")
     args = parser.parse_args(argv)
+    for tally in run_shapes(verbose=args.verbose, reader=args.reader):
+        print(tally.line())
     if not DATA.is_dir():
         print(f"meshes: skipped, shared data absent ({DATA})")
         return 0

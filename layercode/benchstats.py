@@ -70,8 +70,10 @@ class Tally:
                 "median_refused_s": _or_none(percentile(self.refused_seconds, 50))}
 
     def line(self) -> str:
+        def ms(value: float) -> str:
+            return "–" if value != value else f"{value * 1000:.1f} ms"
+
         return (f"{self.name:<28} {self.total:>5} images: {self.read:>5} read, {self.misread:>3} misread, "
-                f"{self.refused:>5} refused; median {self.percentile(50) * 1000:7.1f} ms, "
-                f"p95 {self.percentile(95) * 1000:7.1f} ms per image "
-                f"(found {percentile(self.read_seconds, 50) * 1000:.1f} ms, "
-                f"refused {percentile(self.refused_seconds, 50) * 1000:.1f} ms)")
+                f"{self.refused:>5} refused; median {ms(self.percentile(50)):>9}, "
+                f"p95 {ms(self.percentile(95)):>9} per image "
+                f"(found {ms(percentile(self.read_seconds, 50))}, refused {ms(percentile(self.refused_seconds, 50))})")

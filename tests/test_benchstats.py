@@ -44,3 +44,9 @@ def test_tallies_merge():
     a.merge(b)
     assert (a.total, a.read, a.misread, a.refused, a.candidate_right) == (3, 1, 1, 1, 1)
     assert sorted(a.seconds) == [0.1, 0.2, 0.3] and a.refused_seconds == [0.3]
+
+
+def test_line_of_a_set_with_nothing_refused():
+    t = Tally("x")
+    t.add(True, True, 0.25)
+    assert "refused –" in t.line() and "250.0 ms" in t.line()

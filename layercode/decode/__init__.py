@@ -62,7 +62,7 @@ class Settings:
     accept_orientation: float = 0.9   # weighted share of the strings read in the voted direction
     accept_share: float = 0.34        # share of the starts that read the chosen length
     open_raw_share: float = 0.5       # the same for a raw payload of unknown length
-    checked_share: float = 0.2        # the same when check bits vouch for the string
+    checked_share: float = 0.2        # the same with check bits (below accept_share: the raw agreement and margin)
     open_raw_min_bits: int = 8        # shortest raw payload accepted without a length hint
     # With check bits (CRC or Reed–Solomon) a wrong read is caught anyway: looser limits.
     checked_exact: int = 2
@@ -302,10 +302,10 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
                   min_margin=round(v.min_margin, 3), orientation=round(v.orientation, 3))
     # check bits vouch for the bits; but on a length most starts did not read, a misframed
     # string passes a CRC-8 one time in 256: there the vote must also hold as a raw one
-    checked = not fmt.is_raw and share >= settings.accept_share
-    need_exact = settings.checked_exact if not fmt.is_raw else settings.accept_exact
-    need_agree = settings.checked_agreement if checked else settings.accept_agreement
-    need_margin = settings.checked_margin if checked else settings.accept_margin
+    vouched = not fmt.is_raw and share >= settings.accept_share
+    need_exact = settings.accept_exact if fmt.is_raw else settings.checked_exact
+    need_agree = settings.checked_agreement if vouched else settings.accept_agreement
+    need_margin = settings.checked_margin if vouched else settings.accept_margin
     reasons = []
     if payload.check == "failed":
         reasons.append("the check bits do not match")

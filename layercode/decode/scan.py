@@ -72,7 +72,7 @@ class ScanSettings:
     min_margin: float = 0.3        # every bit's median level margin (raw payloads)
     min_share: float = 0.34        # share of the voting sites (on readable lengths) on the chosen length
     open_share: float = 0.5        # the same for a raw payload without a hint
-    checked_share: float = 0.2     # the same when check bits vouch for the string
+    checked_share: float = 0.2     # the same with check bits (below min_share: the raw margin too)
     open_raw_min_bits: int = 8     # shortest raw payload accepted without a length hint
 
 
