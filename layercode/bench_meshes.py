@@ -44,13 +44,10 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
     import trimesh
 
     from layercode.benchstats import Tally
-    from layercode.decode import photo_from_array
-    from layercode.decode.readers import read_tag
     from layercode.errors import LayerCodeError
     from layercode.mesh import extent_along, longest_axis
     from layercode.payload import PayloadFormat
     from layercode.plan import make_plan
-    from layercode.render import render_plan
 
     tally = Tally(f"meshes rendered {size}²")
     skipped = 0
@@ -67,13 +64,23 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
             skipped += 1
             continue
         for view in views(per_mesh, rng):
-            rgba = render_plan(mesh, plan, view=view, size=size)
-            result = read_tag(photo_from_array(rgba[..., :3], rgba[..., 3]), reader)
-            tally.add(result.found, result.id == code, result.seconds)
-            if verbose:
-                print(f"  {path.name} view {view[0]:.0f},{view[1]:.0f}: "
-                      f"{'refused: ' + result.reason if not result.found else result.id}", file=sys.stderr)
+            read_view(tally, mesh, plan, code, view, size, reader, path.name if verbose else None)
     return tally, skipped
+
+
+def read_view(tally, mesh, plan, code: int, view, size: int, reader: str, label: str | None = None) -> None:
+    """Render ``mesh`` tagged by ``plan`` from ``view`` (azimuth, elevation °) at ``size``²,
+    read it with ``reader`` and add the outcome to ``tally``; ``label``: print it so."""
+    from layercode.decode import photo_from_array
+    from layercode.decode.readers import read_tag
+    from layercode.render import render_plan
+
+    rgba = render_plan(mesh, plan, view=view, size=size)
+    result = read_tag(photo_from_array(rgba[..., :3], rgba[..., 3]), reader)
+    tally.add(result.found, result.id == code, result.seconds)
+    if label is not None:
+        print(f"  {label} view {view[0]:.0f},{view[1]:.0f}: "
+              f"{'refused: ' + result.reason if not result.found else result.id}", file=sys.stderr)
 
 
 SHAPE_VIEWS = [(30.0, 15.0), (100.0, 0.0), (200.0, 25.0), (300.0, -10.0), (60.0, 30.0), (150.0, 10.0)]
@@ -84,10 +91,7 @@ def run_shapes(size: int = 768, verbose: bool = False, reader: str = "both"):
     crc8, from :data:`SHAPE_VIEWS`, decoded without a length hint: a Tally per shape."""
     from layercode import shapes
     from layercode.benchstats import Tally
-    from layercode.decode import photo_from_array
-    from layercode.decode.readers import read_tag
     from layercode.plan import make_plan
-    from layercode.render import render_plan
 
     code, tallies = 7654321, []
     for shape in ("vase", "bracket", "sphere", "cheese_wedge"):
@@ -95,12 +99,7 @@ def run_shapes(size: int = 768, verbose: bool = False, reader: str = "both"):
         plan = make_plan(float(mesh.bounds[1][2] - mesh.bounds[0][2]), code, copies=2)
         tally = Tally(f"{shape} {size}²")
         for view in SHAPE_VIEWS:
-            rgba = render_plan(mesh, plan, view=view, size=size)
-            result = read_tag(photo_from_array(rgba[..., :3], rgba[..., 3]), reader)
-            tally.add(result.found, result.id == code, result.seconds)
-            if verbose:
-                print(f"  {shape} view {view[0]:.0f},{view[1]:.0f}: "
-                      f"{'refused: ' + result.reason if not result.found else result.id}", file=sys.stderr)
+            read_view(tally, mesh, plan, code, view, size, reader, shape if verbose else None)
         tallies.append(tally)
     return tallies
 
