@@ -158,3 +158,30 @@ def test_conflicting_options(tmp_path):
     assert proc.returncode == 2 and "--raw" in proc.stderr
     proc = run_cli("--bits", "0", good)
     assert proc.returncode == 2 and "error:" in proc.stderr
+
+
+def test_jobs_decode_in_worker_processes_in_the_images_order(tmp_path):
+    img, _ = _stripes()
+    good = tmp_path / "good.png"
+    Image.fromarray(img).save(good)
+    blank = tmp_path / "blank.png"
+    Image.new("RGB", (200, 200), (120, 60, 60)).save(blank)
+    broken = tmp_path / "broken.png"
+    broken.write_bytes(b"not a png")
+    images = [good, blank, broken, good]
+    one = run_cli("--raw", "--bits", "24", "--json", *images)
+    two = run_cli("--raw", "--bits", "24", "--json", "--jobs", "2", *images)
+    assert one.returncode == two.returncode == 2  # an unreadable file among them
+    lines = [[json.loads(line) for line in proc.stdout.splitlines()] for proc in (one, two)]
+    for line in lines:
+        for row in line:
+            row.pop("seconds", None)
+            (row.get("stages") or {}).pop("ms", None)
+            (row.get("stages") or {}).get("scan", {}).pop("ms", None)
+    assert [row["file"] for row in lines[1]] == [str(p) for p in images]
+    assert [(r["found"], r.get("bits"), r.get("error")) for r in lines[1]] == \
+        [(r["found"], r.get("bits"), r.get("error")) for r in lines[0]]
+    assert lines[1][0]["found"] and lines[1][2]["error"]
+    overlays = run_cli("--raw", "--bits", "24", "--jobs", "0", "--overlay", tmp_path / "{stem}_o.png", good, blank)
+    assert overlays.returncode == 1 and (tmp_path / "good_o.png").exists() and (tmp_path / "blank_o.png").exists()
+    assert run_cli("--jobs", "-1", good).returncode == 2

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from layercode.errors import LayerCodeError
@@ -33,6 +34,9 @@ def register(sub) -> None:
     p.add_argument("--reader", choices=("both", "scan", "graph"), default="both",
                    help="both (default): the profile reader, then the region-graph decoder where it finds "
                         "nothing; scan: the profile reader only; graph: the region-graph decoder only")
+    p.add_argument("--jobs", type=int, default=1, metavar="J",
+                   help="decode this many photos at once in worker processes (default 1; 0: one per CPU); "
+                        "the output keeps the order of the images")
     p.set_defaults(func=run)
 
 
@@ -49,7 +53,7 @@ def _overlay_path(template: str, image: str, count: int) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from layercode import codec
-    from layercode.atomic import check_not_input, write_bytes
+    from layercode.atomic import check_not_input
     from layercode.payload import PayloadFormat
 
     if args.raw and (args.check not in (None, "none") or args.ecc):
@@ -67,29 +71,70 @@ def run(args: argparse.Namespace) -> int:
         for target in targets:
             check_not_input(target, *args.images)
 
+    if args.jobs < 0:
+        raise LayerCodeError(f"--jobs {args.jobs} is negative", "give a number of worker processes, or 0 for one per CPU")
+    jobs = (os.cpu_count() or 1) if args.jobs == 0 else args.jobs
+    options = dict(bits=args.bits, check=check, ecc_symbols=ecc, M=args.M, N=N)
+    tasks = [(image, args.reader, options, _overlay_path(args.overlay, image, len(args.images)) if args.overlay else None)
+             for image in args.images]
+    if len(tasks) > 1 and jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_one_thread) as pool:
+            return _report(pool.map(_decode_one, tasks), args)
+    # one image: its error is the command's error (exit 2 with the message and hint)
+    return _report((_decode_one(task, raise_errors=len(tasks) == 1) for task in tasks), args)
+
+
+def _one_thread() -> None:
+    """A worker process leaves the other CPUs to the other workers."""
     import cv2
 
+    cv2.setNumThreads(1)
+
+
+def _decode_one(task, raise_errors: bool = False):
+    """Read one photo and its tag, and write its overlay: (image, result without its detail,
+    None) or (image, None, (message, hint)) on a bad input (raised with ``raise_errors``)."""
+    image, reader, options, overlay = task
     from layercode.decode import read_photo
     from layercode.decode.readers import read_tag
-    from layercode.decode.overlay import draw_overlay
 
+    try:
+        photo = read_photo(image)
+        result = read_tag(photo, reader, keep_detail=bool(overlay), **options)
+    except LayerCodeError as exc:
+        if raise_errors:
+            raise
+        return image, None, (exc.message, exc.hint)
+    result.file = image
+    if overlay:
+        import cv2
+
+        from layercode.atomic import write_bytes
+        from layercode.decode.overlay import draw_overlay
+
+        picture = draw_overlay(photo.rgb, result)
+        ok, data = cv2.imencode(".png", cv2.cvtColor(picture, cv2.COLOR_RGB2BGR))
+        if not ok:
+            raise LayerCodeError("could not encode the overlay image")
+        write_bytes(overlay, data.tobytes())
+    result.detail = None
+    return image, result, None
+
+
+def _report(outcomes, args: argparse.Namespace) -> int:
+    """Print each outcome as it comes (in the images' order); the exit status."""
     status = 0
-    for image in args.images:
-        try:
-            photo = read_photo(image)
-            result = read_tag(photo, args.reader, bits=args.bits, check=check, ecc_symbols=ecc, M=args.M, N=N,
-                                  keep_detail=bool(args.overlay))
-        except LayerCodeError as exc:
-            if len(args.images) == 1:
-                raise
+    for image, result, error in outcomes:
+        if error is not None:
             status = 2
+            message, hint = error
             if args.json:
-                print(json.dumps({"file": image, "found": False, "error": exc.message, "hint": exc.hint}))
+                print(json.dumps({"file": image, "found": False, "error": message, "hint": hint}), flush=True)
             else:
-                print(f"{image}: error: {exc.message}" + (f" (hint: {exc.hint})" if exc.hint else ""),
-                      file=sys.stderr)
+                print(f"{image}: error: {message}" + (f" (hint: {hint})" if hint else ""), file=sys.stderr)
             continue
-        result.file = image
         if not result.found and status == 0:
             status = 1
         if args.json:
@@ -99,13 +144,7 @@ def run(args: argparse.Namespace) -> int:
             print(json.dumps(out), flush=True)
         elif result.found:
             print(f"{image}: id {result.id}  bits {result.bits}  check {result.check}  "
-                  f"confidence {result.confidence:.2f}  paths {result.paths}  {result.seconds:.3f} s")
+                  f"confidence {result.confidence:.2f}  paths {result.paths}  {result.seconds:.3f} s", flush=True)
         else:
-            print(f"{image}: no tag found ({result.reason})  {result.seconds:.3f} s")
-        if args.overlay:
-            picture = draw_overlay(photo.rgb, result)
-            ok, data = cv2.imencode(".png", cv2.cvtColor(picture, cv2.COLOR_RGB2BGR))
-            if not ok:
-                raise LayerCodeError("could not encode the overlay image")
-            write_bytes(_overlay_path(args.overlay, image, len(args.images)), data.tobytes())
+            print(f"{image}: no tag found ({result.reason})  {result.seconds:.3f} s", flush=True)
     return status
