@@ -79,9 +79,14 @@ def run(args: argparse.Namespace) -> int:
              for image in args.images]
     if len(tasks) > 1 and jobs > 1:
         from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures.process import BrokenProcessPool
 
-        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_one_thread) as pool:
-            return _report(pool.map(_decode_one, tasks), args)
+        try:
+            with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_one_thread) as pool:
+                return _report(pool.map(_decode_one, tasks), args)
+        except BrokenProcessPool as exc:
+            raise LayerCodeError(f"a worker process died ({exc}); the lines printed so far stand",
+                                 "run again with fewer --jobs (each holds one photo in memory) or --jobs 1") from None
     # one image: its error is the command's error (exit 2 with the message and hint)
     return _report((_decode_one(task, raise_errors=len(tasks) == 1) for task in tasks), args)
 
