@@ -185,3 +185,22 @@ def test_jobs_decode_in_worker_processes_in_the_images_order(tmp_path):
     overlays = run_cli("--raw", "--bits", "24", "--jobs", "0", "--overlay", tmp_path / "{stem}_o.png", good, blank)
     assert overlays.returncode == 1 and (tmp_path / "good_o.png").exists() and (tmp_path / "blank_o.png").exists()
     assert run_cli("--jobs", "-1", good).returncode == 2
+
+
+def _die(task, raise_errors=False):
+    import os
+
+    os._exit(3)
+
+
+def test_a_worker_that_dies_is_a_clear_error(tmp_path, monkeypatch, capsys):
+    import layercode.commands.decode as decode_command
+    from layercode.cli import main
+
+    img, _ = _stripes()
+    good = tmp_path / "good.png"
+    Image.fromarray(img).save(good)
+    monkeypatch.setattr(decode_command, "_decode_one", _die)  # forked workers inherit it
+    status = main(["decode", "--jobs", "2", str(good), str(good)])
+    err = capsys.readouterr().err
+    assert status == 2 and "worker process died" in err and "--jobs" in err
