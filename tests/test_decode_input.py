@@ -193,14 +193,10 @@ def _die(task, raise_errors=False):
     os._exit(3)
 
 
-def test_a_worker_that_dies_is_a_clear_error(tmp_path, monkeypatch, capsys):
-    import layercode.commands.decode as decode_command
-    from layercode.cli import main
+def test_a_worker_that_dies_is_a_clear_error(tmp_path):
+    from layercode.commands.decode import decode_in_workers
 
-    img, _ = _stripes()
-    good = tmp_path / "good.png"
-    Image.fromarray(img).save(good)
-    monkeypatch.setattr(decode_command, "_decode_one", _die)  # forked workers inherit it
-    status = main(["decode", "--jobs", "2", str(good), str(good)])
-    err = capsys.readouterr().err
-    assert status == 2 and "worker process died" in err and "--jobs" in err
+    tasks = [(str(tmp_path / "a.png"), "both", {}, None)] * 2
+    with pytest.raises(LayerCodeError, match="worker process died") as info:
+        list(decode_in_workers(tasks, 2, worker=_die))
+    assert "--jobs" in info.value.hint

@@ -78,17 +78,29 @@ def run(args: argparse.Namespace) -> int:
     tasks = [(image, args.reader, options, _overlay_path(args.overlay, image, len(args.images)) if args.overlay else None)
              for image in args.images]
     if len(tasks) > 1 and jobs > 1:
-        from concurrent.futures import ProcessPoolExecutor
-        from concurrent.futures.process import BrokenProcessPool
-
-        try:
-            with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_one_thread) as pool:
-                return _report(pool.map(_decode_one, tasks), args)
-        except BrokenProcessPool as exc:
-            raise LayerCodeError(f"a worker process died ({exc}); the lines printed so far stand",
-                                 "run again with fewer --jobs (each holds one photo in memory) or --jobs 1") from None
+        return _report(decode_in_workers(tasks, jobs), args)
     # one image: its error is the command's error (exit 2 with the message and hint)
     return _report((_decode_one(task, raise_errors=len(tasks) == 1) for task in tasks), args)
+
+
+def decode_in_workers(tasks: list, jobs: int, worker=None):
+    """``worker`` (default :func:`_decode_one`) on every task in ``jobs`` worker processes,
+    the outcomes in the tasks' order as they come. The workers fork from a fresh server
+    process, not from this one: a process that has run OpenCV's thread pool cannot be forked
+    safely (its children can hang)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    context = multiprocessing.get_context("forkserver" if "forkserver" in multiprocessing.get_all_start_methods()
+                                          else "spawn")
+    try:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=context,
+                                 initializer=_one_thread) as pool:
+            yield from pool.map(worker or _decode_one, tasks)
+    except BrokenProcessPool as exc:
+        raise LayerCodeError(f"a worker process died ({exc}); the lines printed so far stand",
+                             "run again with fewer --jobs (each holds one photo in memory) or --jobs 1") from None
 
 
 def _one_thread() -> None:
