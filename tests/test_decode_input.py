@@ -106,6 +106,16 @@ def test_unusual_modes_are_read(tmp_path, mode):
         assert out["found"] and out["id"] == int("100111111010001100111110", 2)
 
 
+def _good_and_blank(tmp_path):
+    """A tagged stripe photo and a one-colour one."""
+    img, _ = _stripes()
+    good = tmp_path / "good.png"
+    Image.fromarray(img).save(good)
+    blank = tmp_path / "blank.png"
+    Image.new("RGB", (200, 200), (120, 60, 60)).save(blank)
+    return good, blank
+
+
 def test_empty_scene_is_no_tag(tmp_path):
     path = tmp_path / "black.png"
     Image.new("RGB", (300, 300)).save(path)
@@ -114,11 +124,7 @@ def test_empty_scene_is_no_tag(tmp_path):
 
 
 def test_json_fields_and_exit_codes(tmp_path):
-    img, _ = _stripes()
-    good = tmp_path / "good.png"
-    Image.fromarray(img).save(good)
-    blank = tmp_path / "blank.png"
-    Image.new("RGB", (200, 200), (120, 60, 60)).save(blank)
+    good, blank = _good_and_blank(tmp_path)
     proc = run_cli("--raw", "--bits", "24", "--json", good, blank)
     assert proc.returncode == 1  # one image held no tag
     lines = [json.loads(line) for line in proc.stdout.splitlines()]
@@ -161,11 +167,7 @@ def test_conflicting_options(tmp_path):
 
 
 def test_jobs_decode_in_worker_processes_in_the_images_order(tmp_path):
-    img, _ = _stripes()
-    good = tmp_path / "good.png"
-    Image.fromarray(img).save(good)
-    blank = tmp_path / "blank.png"
-    Image.new("RGB", (200, 200), (120, 60, 60)).save(blank)
+    good, blank = _good_and_blank(tmp_path)
     broken = tmp_path / "broken.png"
     broken.write_bytes(b"not a png")
     images = [good, blank, broken, good]

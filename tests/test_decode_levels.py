@@ -56,19 +56,18 @@ def test_batch_equals_one_by_one_and_one_level_is_refused():
 
 
 def test_rows_equal_one_by_one_bit_for_bit():
-    from layercode.decode.levels import two_levels_rows
-
     rng = np.random.default_rng(2)
     for n in (4, 9, 27, 40):
         units = rng.choice([1.0, 2.0], (30, n))
         rows = np.log(3.0 * units * np.exp(rng.normal(0, 0.12, (30, n))))
         rows[0] = np.log(3.0) + rng.normal(0, 0.01, n)  # one level only
         rows[1] = np.log(3.0 * units[1]) + np.linspace(0, 0.7, n)  # a drift
-        z, margin, c = two_levels_rows(rows)
-        assert z.dtype == np.int8 and not np.isfinite(c[0])
-        for k in range(len(rows)):
-            zk, mk, ck = two_levels(rows[k])
-            assert np.array_equal(zk, z[k]) and np.array_equal(mk, margin[k], equal_nan=True)
-            assert np.array_equal(ck, c[k], equal_nan=True)
-    z, margin, c = two_levels_rows(np.zeros((0, 5)))
+        for order in (1, 2):
+            z, margin, c = two_levels(rows, order)
+            assert z.dtype == np.int8 and (order > 1 or not np.isfinite(c[0]))  # one level: no contrast
+            for k in range(len(rows)):
+                zk, mk, ck = two_levels(rows[k], order)
+                assert np.array_equal(zk, z[k]) and np.array_equal(mk, margin[k], equal_nan=True)
+                assert np.array_equal(ck, c[k], equal_nan=True)
+    z, margin, c = two_levels(np.zeros((0, 5)))
     assert z.shape == (0, 5) and c.shape == (0,)

@@ -310,8 +310,8 @@ def reference_march(ids, start, direction, region, max_len, step=1.0, score=None
         est = np.full(idx.size, t - step / 2, np.float32)
         if score is not None and idx.size:
             t0 = max(t - step, 0.0)
-            f1 = regions._bilinear(score, start[idx] + t0 * direction[idx]) * sign[idx]
-            f2 = regions._bilinear(score, pos[done]) * sign[idx]
+            f1 = regions.bilinear(score, start[idx] + t0 * direction[idx]) * sign[idx]
+            f2 = regions.bilinear(score, pos[done]) * sign[idx]
             cross = (f1 > 0) & (f2 < 0)
             frac = np.where(cross, f1 / np.where(cross, f1 - f2, 1.0), 0.5)
             est = np.where(cross, t0 + (t - t0) * frac, est).astype(np.float32)
@@ -560,6 +560,8 @@ def test_fast_sorts_equal_the_stable_sort():
     rng = np.random.default_rng(4)
     for key in (rng.random(500), rng.integers(0, 20, 500).astype(float), np.r_[rng.random(50), np.nan, np.nan]):
         assert same(regions.argsort_stable(key), np.argsort(key, kind="stable"))
+        values = np.floor(key * 3) if np.isfinite(key).all() else key  # what the caller reads
+        assert same(values[regions.argsort_stable(key, values=values)], values[np.argsort(key, kind="stable")])
     group = rng.integers(0, 40, 3000)
     order = np.argsort(group + np.random.default_rng(0).random(len(group)), kind="stable")
     starts = np.r_[0, np.nonzero(np.diff(group[order]))[0] + 1]

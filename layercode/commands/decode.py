@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     PayloadFormat(bits=args.bits if args.bits is not None else 1, check=check, ecc_symbols=ecc)  # validates
     N = args.N if args.N is not None else codec.DEFAULT_N
     codec.check_parameters(args.M if args.M is not None else codec.DEFAULT_M, N)
+    targets = [None] * len(args.images)
     if args.overlay:
         targets = [_overlay_path(args.overlay, image, len(args.images)) for image in args.images]
         if len(set(targets)) != len(targets):
@@ -75,8 +76,7 @@ def run(args: argparse.Namespace) -> int:
         raise LayerCodeError(f"--jobs {args.jobs} is negative", "give a number of worker processes, or 0 for one per CPU")
     jobs = (os.cpu_count() or 1) if args.jobs == 0 else args.jobs
     options = dict(bits=args.bits, check=check, ecc_symbols=ecc, M=args.M, N=N)
-    tasks = [(image, args.reader, options, _overlay_path(args.overlay, image, len(args.images)) if args.overlay else None)
-             for image in args.images]
+    tasks = [(image, args.reader, options, target) for image, target in zip(args.images, targets)]
     if len(tasks) > 1 and jobs > 1:
         return _report(decode_in_workers(tasks, jobs), args)
     # one image: its error is the command's error (exit 2 with the message and hint)

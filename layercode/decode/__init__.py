@@ -19,7 +19,6 @@ import os
 import time
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from layercode import codec
@@ -183,43 +182,38 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
         return _no_tag("no stripes at the working scale", start, stages)
 
     clock.lap('labels')
+
     # 3. Regions, edges, thickness ratios.
-    reg = regions.label_regions(labels, min_area=max(4, int(0.15 * width * width)))
-    clock.lap('regions')
-    bnd = regions.boundary(reg.ids, labels, sigma=max(1.0, width / 4), cell_px=settings.cell_widths * width)
-    clock.lap('boundary')
-    if bnd.segments == 0:
+    def layer_pieces(labels, score, far: bool = True):
+        """(regions, boundary pieces, thickness samples) of ``labels``; None without a boundary."""
+        reg = regions.label_regions(labels, min_area=max(4, int(0.15 * width * width)))
+        bnd = regions.boundary(reg.ids, labels, sigma=max(1.0, width / 4), cell_px=settings.cell_widths * width)
+        if bnd.segments == 0:
+            return None
+        samples = regions.thickness_samples(reg.ids, bnd, max_len=5 * width, per_segment=settings.per_edge,
+                                            score=score if settings.subpixel else None, colour=reg.colour, far=far)
+        return reg, bnd, samples
+
+    relabel = settings.colour_bias and settings.bias_threshold  # the first samples only measure the bias
+    pieces = layer_pieces(labels, score, far=not relabel)
+    clock.lap('pieces')
+    if pieces is None:
         return _no_tag("no boundaries between black and white regions", start, stages)
-    relabel = settings.colour_bias and settings.bias_threshold  # these samples only measure the bias
-    samples = regions.thickness_samples(reg.ids, bnd, max_len=5 * width, per_segment=settings.per_edge,
-                                        score=score if settings.subpixel else None, colour=reg.colour,
-                                        far=not relabel)
+    reg, bnd, samples = pieces
     if settings.colour_bias:
         delta, _ = ratios.colour_bias(samples, reg.colour, window=settings.bias_window,
                                       levels=settings.bias_levels)
         stages["colour_bias_px"] = round(delta, 3)
         clock.lap('bias')
-        if settings.bias_threshold:
-            # move the label threshold by δ px × the score's slope across the boundaries
-            gx = cv2.Sobel(score, cv2.CV_32F, 1, 0, ksize=3) / 8
-            gy = cv2.Sobel(score, cv2.CV_32F, 0, 1, ksize=3) / 8
-            pick = slice(None, None, max(1, len(samples) // 4000))
-            pt, nv = samples.point[pick], samples.normal[pick]
-            slope = np.abs(regions._bilinear(gx, pt) * nv[:, 0] + regions._bilinear(gy, pt) * nv[:, 1])
-            # at most a quarter of the way to a cluster mean (the means score ±d²/2): a sharp
-            # edge has no slope to move along
-            cap = 0.25 * model.d ** 2
-            wanted = float(delta * np.median(slope)) if len(slope) else 0.0
-            shift = float(np.clip(wanted, -cap, cap))
+        if relabel:
+            wanted, shift = ratios.threshold_shift(score, samples, delta, cap=0.25 * model.d ** 2)
             stages["colour_bias_score"] = round(shift, 3)
             score = score - np.float32(shift)
             labels = segment.label_colours(None, model, mask, smooth=3, score=score)
-            reg = regions.label_regions(labels, min_area=max(4, int(0.15 * width * width)))
-            bnd = regions.boundary(reg.ids, labels, sigma=max(1.0, width / 4), cell_px=settings.cell_widths * width)
-            if bnd.segments == 0:
+            pieces = layer_pieces(labels, score)
+            if pieces is None:
                 return _no_tag("no boundaries between black and white regions", start, stages)
-            samples = regions.thickness_samples(reg.ids, bnd, max_len=5 * width, per_segment=settings.per_edge,
-                                                score=score if settings.subpixel else None, colour=reg.colour)
+            reg, bnd, samples = pieces
             if shift != wanted:
                 # the threshold could not move far enough: take the rest off the thicknesses
                 # (only then: re-measuring after every move gained 5 reads and 4 misreads)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["two_levels", "two_levels_rows"]
+__all__ = ["two_levels"]
 
 
 def two_levels(y: np.ndarray, order: int = 1, iterations: int = 8):
@@ -21,52 +21,26 @@ def two_levels(y: np.ndarray, order: int = 1, iterations: int = 8):
     z = y − trend > c/2). Returns (z, margin, c) — int8 K×n, float K×n, float K (without
     the K axis for a 1-D ``y``): ``margin`` per layer is |y − trend − c/2| / (c/2) (0 on the
     threshold, 1 on a level); c is NaN where a level is empty or c ≤ 0.05 (no two levels).
+    Each row comes out bit for bit as it does alone: the least-squares sums run over the
+    layers in order (an einsum over the batch adds in another order and changes last bits).
     """
     single = np.ndim(y) == 1
     y = np.atleast_2d(np.asarray(y, np.float64))
     k, n = y.shape
+    if k == 0:
+        return np.zeros((0, n), np.int8), np.zeros((0, n)), np.zeros(0)
     t = np.linspace(-1.0, 1.0, n)
     basis = np.stack([t ** p for p in range(order + 1)], 1)  # n×q
     z = (y > np.median(y, axis=1, keepdims=True)).astype(np.float64)
     ridge = 1e-9 * np.eye(order + 2)
     for _ in range(iterations):
         design = np.concatenate([np.broadcast_to(basis, (k, n, order + 1)), z[..., None]], 2)  # K×n×(q+1)
-        gram = np.einsum("kni,knj->kij", design, design) + ridge
-        coef = np.linalg.solve(gram, np.einsum("kni,kn->ki", design, y)[..., None])[..., 0]
-        c = coef[:, -1]
-        trend = coef[:, :-1] @ basis.T
-        new = (y - trend > c[:, None] / 2).astype(np.float64)
-        if (new == z).all():
-            break
-        z = new
-    both = z.any(1) & ~z.all(1)
-    c = np.where(both & (c > 0.05), c, np.nan)
-    margin = np.abs(y - trend - c[:, None] / 2) / (np.abs(c[:, None]) / 2)
-    z = z.astype(np.int8)
-    return (z[0], margin[0], c[0]) if single else (z, margin, c)
-
-
-def two_levels_rows(y: np.ndarray, iterations: int = 8):
-    """``two_levels(y[k], 1)`` for every row of ``y`` (K×n: K strings of one length, a
-    linear trend), each row bit for bit as it comes out alone: the least-squares sums run
-    over the layers in order as the one-row fit adds them (the batched einsum of
-    :func:`two_levels` adds in another order, which changes the last bits). Returns (z int8
-    K×n, margin float K×n, c float K).
-    """
-    y = np.asarray(y, np.float64)
-    k, n = y.shape
-    if k == 0:
-        return np.zeros((0, n), np.int8), np.zeros((0, n)), np.zeros(0)
-    t = np.linspace(-1.0, 1.0, n)
-    basis = np.stack([t ** 0, t], 1)  # n×2
-    z = (y > np.median(y, axis=1, keepdims=True)).astype(np.float64)
-    ridge = 1e-9 * np.eye(3)
-    for _ in range(iterations):
-        design = np.concatenate([np.broadcast_to(basis, (k, n, 2)), z[..., None]], 2)  # K×n×3
         gram = (design[:, :, :, None] * design[:, :, None, :]).sum(1) + ridge
         coef = np.linalg.solve(gram, (design * y[..., None]).sum(1)[..., None])[..., 0]
         c = coef[:, -1]
-        trend = coef[:, 0:1] * basis[:, 0] + coef[:, 1:2] * basis[:, 1]
+        trend = coef[:, 0:1] * basis[:, 0]
+        for p in range(1, order + 1):
+            trend = trend + coef[:, p:p + 1] * basis[:, p]
         new = (y - trend > c[:, None] / 2).astype(np.float64)
         if (new == z).all():
             break
@@ -74,4 +48,5 @@ def two_levels_rows(y: np.ndarray, iterations: int = 8):
     both = z.any(1) & ~z.all(1)
     c = np.where(both & (c > 0.05), c, np.nan)
     margin = np.abs(y - trend - c[:, None] / 2) / (np.abs(c[:, None]) / 2)
-    return z.astype(np.int8), margin, c
+    z = z.astype(np.int8)
+    return (z[0], margin[0], c[0]) if single else (z, margin, c)

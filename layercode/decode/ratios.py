@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from layercode.decode.regions import Samples
+from layercode.decode.regions import Samples, argsort_stable, bilinear
 
 
 @dataclass
@@ -48,17 +48,10 @@ def _group_median(key: np.ndarray, value: np.ndarray, groups: int) -> tuple[np.n
         return med, count
     finite = value[np.isfinite(value)]
     lo_v, span = (float(finite.min()), float(np.ptp(finite)) + 1e-9) if finite.size else (0.0, 1.0)
-    # one argsort on key + value scaled into [0, 0.5): faster than lexsort. Rows of equal
-    # sort key and equal value may come in any order (the medians are the same); only where
-    # equal keys hold different values (or NaN) the stable order is needed
-    sort_key = key + (np.nan_to_num(value, nan=lo_v) - lo_v) * (0.5 / span)
-    order = np.argsort(sort_key)
+    # one argsort on key + value scaled into [0, 0.5): faster than lexsort (ties between
+    # equal values may come in any order: the medians are the same)
+    order = argsort_stable(key + (np.nan_to_num(value, nan=lo_v) - lo_v) * (0.5 / span), values=value)
     v = value[order]
-    if len(v) > 1:
-        ordered = sort_key[order]
-        if ordered[-1] != ordered[-1] or ((ordered[1:] == ordered[:-1]) & ~(v[1:] == v[:-1])).any():
-            order = np.argsort(sort_key, kind="stable")
-            v = value[order]
     starts = np.r_[0, np.cumsum(count)[:-1]]
     has = count > 0
     lo = starts[has] + (count[has] - 1) // 2
@@ -226,6 +219,24 @@ def colour_bias(samples: Samples, colour: np.ndarray, max_ratio: float = 1.0, wi
             break
         delta = new
     return delta, used
+
+
+def threshold_shift(score: np.ndarray, samples: Samples, delta: float, cap: float,
+                    max_samples: int = 4000) -> tuple[float, float]:
+    """How far to move the colour-score threshold so the boundaries move ``delta`` px:
+    δ × the median slope of ``score`` (float32 H×W) across the boundaries at (up to
+    ``max_samples`` of) the sample points, along their normals. Returns (wanted, shift): the
+    shift is clipped to ±``cap`` (a quarter of the way to a cluster mean, the means scoring
+    ±d²/2: a sharp edge has no slope to move along)."""
+    import cv2
+
+    gx = cv2.Sobel(score, cv2.CV_32F, 1, 0, ksize=3) / 8
+    gy = cv2.Sobel(score, cv2.CV_32F, 0, 1, ksize=3) / 8
+    pick = slice(None, None, max(1, len(samples) // max_samples))
+    pt, nv = samples.point[pick], samples.normal[pick]
+    slope = np.abs(bilinear(gx, pt) * nv[:, 0] + bilinear(gy, pt) * nv[:, 1])
+    wanted = float(delta * np.median(slope)) if len(slope) else 0.0
+    return wanted, float(np.clip(wanted, -cap, cap))
 
 
 def remove_colour_bias(samples: Samples, colour: np.ndarray, delta: float, floor: float = 0.25) -> Samples:

@@ -283,14 +283,19 @@ class Samples:
         return len(self.a)
 
 
-def argsort_stable(key: np.ndarray) -> np.ndarray:
+def argsort_stable(key: np.ndarray, values: np.ndarray | None = None) -> np.ndarray:
     """``np.argsort(key, kind="stable")``, faster: the (vectorised) default sort, which
     gives the same permutation when no two keys are equal; else, or with NaN keys, the
-    stable sort."""
+    stable sort. With ``values`` (what the caller reads in key order), ties between equal
+    keys holding equal values may stay in any order: only the values read are the same."""
     order = np.argsort(key)
     if len(order) > 1:
         ordered = key[order]
-        if ordered[-1] != ordered[-1] or (ordered[1:] == ordered[:-1]).any():
+        tied = ordered[1:] == ordered[:-1]
+        if values is not None:
+            v = values[order]
+            tied &= ~(v[1:] == v[:-1])
+        if ordered[-1] != ordered[-1] or tied.any():
             return np.argsort(key, kind="stable")
     return order
 
@@ -305,7 +310,7 @@ def pick_per_group(group: np.ndarray, limit: int, seed: int = 0) -> np.ndarray:
     return np.sort(order[rank < limit])
 
 
-def _bilinear(field: np.ndarray, pos: np.ndarray) -> np.ndarray:
+def bilinear(field: np.ndarray, pos: np.ndarray) -> np.ndarray:
     """``field`` (H×W float32) at sub-pixel positions ``pos`` (n×2 (x, y))."""
     if len(pos) == 0:
         return np.zeros(0, np.float32)
@@ -395,8 +400,8 @@ def march(ids: np.ndarray, start: np.ndarray, direction: np.ndarray, region: np.
         est = (t64 - step / 2).astype(np.float32)
         if score is not None:
             t0 = np.maximum(t64 - step, 0.0)
-            f1 = _bilinear(score, start[idx] + t0.astype(direction.dtype)[:, None] * direction[idx]) * sign[idx]
-            f2 = _bilinear(score, np.stack([sx[idx] + tt * dx[idx], sy[idx] + tt * dy[idx]], 1)) * sign[idx]
+            f1 = bilinear(score, start[idx] + t0.astype(direction.dtype)[:, None] * direction[idx]) * sign[idx]
+            f2 = bilinear(score, np.stack([sx[idx] + tt * dx[idx], sy[idx] + tt * dy[idx]], 1)) * sign[idx]
             cross = (f1 > 0) & (f2 < 0)
             frac = np.where(cross, f1 / np.where(cross, f1 - f2, 1.0), 0.5)
             est = np.where(cross, t0.astype(np.float32) + (t64 - t0).astype(np.float32) * frac, est)

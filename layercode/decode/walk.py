@@ -19,7 +19,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from layercode import codec
-from layercode.decode.levels import two_levels_rows
+from layercode.decode.levels import two_levels
 from layercode.decode.ratios import Edges
 
 
@@ -263,20 +263,27 @@ def layer_profile(graph: Graph, walk: tuple[int, ...]) -> tuple[np.ndarray, np.n
 
     Layer i is the region entered by crossing i; its thickness is measured where the walk
     enters it and where it leaves it (averaged). The last crossing may only have the lower
-    bound of a censored march.
+    bound of a censored march. One walk of :func:`layer_profiles`.
     """
-    idx = np.asarray(walk)
-    enter = graph.ly[idx]
-    s = graph.s[idx]
-    leave = np.full(len(idx), np.nan)
+    return layer_profiles(graph, np.asarray(walk, np.int64), np.array([len(walk)]))
+
+
+def layer_profiles(graph: Graph, crossings: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`layer_profile` of several walks stored end to end (``crossings``; walk r ends
+    before ``ends[r]``): (log thickness, log ratio), end to end alike."""
+    enter = graph.ly[crossings]
+    s = graph.s[crossings].copy()
+    leave = np.full(len(crossings), np.nan)
     leave[:-1] = enter[1:] - s[1:]
+    leave[ends - 1] = np.nan
     thick = np.where(np.isfinite(enter) & np.isfinite(leave), (enter + leave) / 2,
                      np.where(np.isfinite(enter), enter, leave))
-    last = idx[-1]
-    if not np.isfinite(s[-1]) and np.isfinite(graph.s_end[last]) and len(idx) > 1 and np.isfinite(thick[-2]):
-        thick[-1] = thick[-2] + graph.s_end[last]
-        s = s.copy()
-        s[-1] = graph.s_end[last]
+    last = crossings[ends - 1]
+    sizes = np.diff(np.r_[0, ends])
+    before = np.where(sizes > 1, ends - 2, 0)
+    fix = (sizes > 1) & ~np.isfinite(s[ends - 1]) & np.isfinite(graph.s_end[last]) & np.isfinite(thick[before])
+    thick[ends[fix] - 1] = thick[ends[fix] - 2] + graph.s_end[last[fix]]
+    s[ends[fix] - 1] = graph.s_end[last[fix]]
     return thick, s
 
 
@@ -329,7 +336,7 @@ def strings_in_walks(graph: Graph, walks: list[tuple[int, ...]], rule: "StepRule
                      pair_length: int | None = None) -> list[list]:
     """:func:`strings_in_walk` of each of ``walks``, all at once: their layer profiles side
     by side (one row each), the level fits of all strings of one length together
-    (:func:`layercode.decode.levels.two_levels_rows`, row for row the same numbers)."""
+    (:func:`layercode.decode.levels.two_levels`, row for row the same numbers)."""
     out: list[list] = [[] for _ in walks]
     need = 4 if pair_length is None else max(4, pair_length + 2)
     rows = [r for r, w in enumerate(walks) if len(w) >= need]  # shorter: no string (of that length)
@@ -340,18 +347,7 @@ def strings_in_walks(graph: Graph, walks: list[tuple[int, ...]], rule: "StepRule
     ends = np.cumsum(sizes)
     starts = ends - sizes
     idx = np.fromiter((d for r in rows for d in walks[r]), np.int64, int(ends[-1]))
-    # the layer profiles (see layer_profile), concatenated
-    enter = graph.ly[idx]
-    s = graph.s[idx]
-    leave = np.full(len(idx), np.nan)
-    leave[:-1] = enter[1:] - s[1:]
-    leave[ends - 1] = np.nan
-    thick = np.where(np.isfinite(enter) & np.isfinite(leave), (enter + leave) / 2,
-                     np.where(np.isfinite(enter), enter, leave))
-    last = idx[ends - 1]
-    fix = ~np.isfinite(s[ends - 1]) & np.isfinite(graph.s_end[last]) & np.isfinite(thick[ends - 2])
-    thick[ends[fix] - 1] = thick[ends[fix] - 2] + graph.s_end[last[fix]]
-    s[ends[fix] - 1] = graph.s_end[last[fix]]
+    thick, s = layer_profiles(graph, idx, ends)
     # one row per walk, NaN past its end
     k, n = len(rows), int(sizes.max())
     col = np.arange(len(idx)) - np.repeat(starts, sizes)
@@ -401,7 +397,7 @@ def strings_in_walks(graph: Graph, walks: list[tuple[int, ...]], rule: "StepRule
         layers = thick[base[:, None] + 1 + np.arange(length - 1)]
         ok &= np.isfinite(layers).all(1)
         at = np.nonzero(ok)[0]
-        z, margin, contrast = two_levels_rows(layers[at])
+        z, margin, contrast = two_levels(layers[at], 1)
         # the bits' margins are handed on as ratios of the same margin: |v| = (1 ± m)·log M/2
         change = z[:, 1:] != z[:, :-1]
         m = np.minimum(np.minimum(margin[:, :-1], margin[:, 1:]), 1.0)
