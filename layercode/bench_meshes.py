@@ -3,7 +3,8 @@
 
 Each mesh is printed along its longest axis with 3 copies of a 24-bit ID + CRC-8 (as the
 paper's virtual evaluation does), rendered from views sampled on the sphere without the poles,
-and decoded. Prints images read, misread (a confident wrong answer), refused, and times.
+and decoded twice: without a length hint, and with the plan's format (`layercode decode --plan`).
+Prints images read, misread (a confident wrong answer), refused, and times.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
     from layercode.payload import PayloadFormat
     from layercode.plan import make_plan
 
-    tally = Tally(f"meshes rendered {size}²")
+    tally, planned = Tally(f"meshes {size}², no hint"), Tally(f"meshes {size}², with plan")
     skipped = 0
     rng = random.Random(seed)
     fmt = PayloadFormat(bits=24, check="crc8")
@@ -64,23 +65,30 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
             skipped += 1
             continue
         for view in views(per_mesh, rng):
-            read_view(tally, mesh, plan, code, view, size, reader, path.name if verbose else None)
-    return tally, skipped
+            read_view(tally, mesh, plan, code, view, size, reader, path.name if verbose else None, planned)
+    return tally, planned, skipped
 
 
-def read_view(tally, mesh, plan, code: int, view, size: int, reader: str, label: str | None = None) -> None:
+def read_view(tally, mesh, plan, code: int, view, size: int, reader: str, label: str | None = None,
+              planned=None) -> None:
     """Render ``mesh`` tagged by ``plan`` from ``view`` (azimuth, elevation °) at ``size``²,
-    read it with ``reader`` and add the outcome to ``tally``; ``label``: print it so."""
+    read it with ``reader`` without a length hint and add the outcome to ``tally`` (and, given
+    ``planned``, read it with the plan's format and add that outcome there); ``label``: print
+    the outcome so."""
     from layercode.decode import photo_from_array
     from layercode.decode.readers import read_tag
     from layercode.render import render_plan
 
     rgba = render_plan(mesh, plan, view=view, size=size)
-    result = read_tag(photo_from_array(rgba[..., :3], rgba[..., 3]), reader)
-    tally.add(result.found, result.id == code, result.seconds)
-    if label is not None:
-        print(f"  {label} view {view[0]:.0f},{view[1]:.0f}: "
-              f"{'refused: ' + result.reason if not result.found else result.id}", file=sys.stderr)
+    photo = photo_from_array(rgba[..., :3], rgba[..., 3])
+    for into, options, how in ((tally, {}, "no hint"), (planned, plan.decode_options(), "with the plan")):
+        if into is None:
+            continue
+        result = read_tag(photo, reader, **options)
+        into.add(result.found, result.id == code, result.seconds)
+        if label is not None:
+            print(f"  {label} view {view[0]:.0f},{view[1]:.0f} ({how}): "
+                  f"{'refused: ' + result.reason if not result.found else result.id}", file=sys.stderr)
 
 
 SHAPE_VIEWS = [(30.0, 15.0), (100.0, 0.0), (200.0, 25.0), (300.0, -10.0), (60.0, 30.0), (150.0, 10.0)]
@@ -117,8 +125,9 @@ def main(argv=None) -> int:
     if not DATA.is_dir():
         print(f"meshes: skipped, shared data absent ({DATA})")
         return 0
-    tally, skipped = run(args.limit, args.views, args.size, verbose=args.verbose, reader=args.reader)
+    tally, planned, skipped = run(args.limit, args.views, args.size, verbose=args.verbose, reader=args.reader)
     print(tally.line() + (f" ({skipped} meshes too small for the tag)" if skipped else ""))
+    print(planned.line())
     return 0
 
 

@@ -91,6 +91,11 @@ class LayerPlan:
     def payload_format_fields(self) -> dict:
         return {k: self.payload[k] for k in ("bits", "check", "ecc_symbols")}
 
+    def decode_options(self) -> dict:
+        """What a decoder may take from the plan: the payload format (its length is then a
+        hint) and N; M is left to be measured."""
+        return {**self.payload_format_fields(), "N": self.N}
+
     # --- serialisation ---------------------------------------------------------------------
     def to_dict(self) -> dict:
         return {

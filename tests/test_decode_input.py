@@ -166,6 +166,37 @@ def test_conflicting_options(tmp_path):
     assert proc.returncode == 2 and "error:" in proc.stderr
 
 
+def _plan(tmp_path, payload_id: int, *format_args) -> Path:
+    out = tmp_path / f"plan_{payload_id}.json"
+    proc = subprocess.run([sys.executable, "-m", "layercode", "plan", "shape:vase", "--id", str(payload_id),
+                           *format_args, "-o", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_plan_gives_the_format_and_the_planned_id(tmp_path):
+    good, blank = _good_and_blank(tmp_path)  # the stripe photo holds raw 24-bit ID 10462014
+    right, other = _plan(tmp_path, 10462014, "--raw", "--bits", "24"), _plan(tmp_path, 5, "--raw", "--bits", "24")
+    proc = run_cli("--plan", right, good)
+    assert proc.returncode == 0 and "id 10462014" in proc.stdout and "the planned ID" in proc.stdout
+    proc = run_cli("--plan", other, "--json", good, blank)
+    assert proc.returncode == 1  # a tag, but not the planned one
+    first, second = (json.loads(line) for line in proc.stdout.splitlines())
+    assert first["found"] and first["id"] == 10462014 and first["expected_id"] == 5 and first["matches"] is False
+    assert first["format"] == {"bits": 24, "check": "none", "ecc_symbols": 0}
+    assert not second["found"] and second["matches"] is False
+    proc = run_cli("--plan", other, good)
+    assert "NOT the planned ID 5" in proc.stdout
+    crc = _plan(tmp_path, 10462014)  # crc8: the photo's 24 bits are not such a payload
+    assert run_cli("--plan", crc, good).returncode == 1
+    proc = run_cli("--plan", right, "--bits", "24", good)
+    assert proc.returncode == 2 and "--plan" in proc.stderr and "--bits" in proc.stderr
+    proc = run_cli("--plan", tmp_path / "missing.json", good)
+    assert proc.returncode == 2 and "does not exist" in proc.stderr
+    proc = run_cli("--plan", good, good)
+    assert proc.returncode == 2 and "plan" in proc.stderr
+
+
 def test_jobs_decode_in_worker_processes_in_the_images_order(tmp_path):
     good, blank = _good_and_blank(tmp_path)
     broken = tmp_path / "broken.png"

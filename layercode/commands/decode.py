@@ -1,7 +1,7 @@
 """``layercode decode IMAGE...``: read LayerCode tags from photos.
 
-Exit status: 0 when every image held a tag, 1 when some held none (the decoder abstained),
-2 on an error (unreadable file, bad arguments).
+Exit status: 0 when every image held a tag, 1 when some held none (the decoder abstained) or,
+with ``--plan``, another ID than the planned one, 2 on an error (unreadable file, bad arguments).
 """
 
 from __future__ import annotations
@@ -27,6 +27,10 @@ def register(sub) -> None:
                    help="ID bits only, no check bits (the paper authors' images: --raw --bits 24)")
     p.add_argument("-M", type=float, default=None, help="bit-1 thickness ratio if known (default: estimated)")
     p.add_argument("-N", type=float, default=None, help="marker thickness in units of h (default 4)")
+    p.add_argument("--plan", metavar="PLAN.json",
+                   help="the tag's plan (from `layercode plan -o` or `layercode encode`): its payload format "
+                        "and N are used, and each photo is checked for the planned ID (exit 1 when one shows "
+                        "no tag or another ID)")
     p.add_argument("--json", action="store_true", help="one JSON object per image, one per line")
     p.add_argument("--overlay", metavar="OUT.png",
                    help="write a picture of the regions, paths and bits (one image only, or use {stem} "
@@ -38,6 +42,23 @@ def register(sub) -> None:
                    help="decode this many photos at once in worker processes (default 1; 0: one per CPU); "
                         "the output keeps the order of the images")
     p.set_defaults(func=run)
+
+
+def _take_plan(args: argparse.Namespace) -> None:
+    """Set the payload format, N and the expected ID from the plan ``args.plan``."""
+    from layercode.plan import LayerPlan
+
+    given = [flag for flag, set_ in (("--bits", args.bits is not None), ("--check", args.check is not None),
+                                     ("--ecc", bool(args.ecc)), ("--raw", args.raw), ("-N", args.N is not None))
+             if set_]
+    if given:
+        raise LayerCodeError(f"--plan gives the tag's format; {', '.join(given)} would override it",
+                             "drop " + ", ".join(given) + ", or drop --plan")
+    plan = LayerPlan.load(args.plan)
+    options = plan.decode_options()
+    args.bits, args.check, args.ecc, args.N = (options[k] for k in ("bits", "check", "ecc_symbols", "N"))
+    args.raw = args.check == "none" and not args.ecc
+    args.expected_id = int(plan.payload["id"])
 
 
 def _overlay_path(template: str, image: str, count: int) -> str:
@@ -58,6 +79,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.raw and (args.check not in (None, "none") or args.ecc):
         raise LayerCodeError("--raw carries no check bits", "drop --check/--ecc, or drop --raw")
+    args.expected_id = None
+    if args.plan:
+        _take_plan(args)
     check = "none" if args.raw else (args.check or "crc8")
     ecc = 0 if args.raw else args.ecc
     PayloadFormat(bits=args.bits if args.bits is not None else 1, check=check, ecc_symbols=ecc)  # validates
@@ -143,6 +167,7 @@ def _decode_one(task, raise_errors: bool = False):
 def _report(outcomes, args: argparse.Namespace) -> int:
     """Print each outcome as it comes (in the images' order); the exit status."""
     status = 0
+    expected = getattr(args, "expected_id", None)
     for image, result, error in outcomes:
         if error is not None:
             status = 2
@@ -152,16 +177,21 @@ def _report(outcomes, args: argparse.Namespace) -> int:
             else:
                 print(f"{image}: error: {message}" + (f" (hint: {hint})" if hint else ""), file=sys.stderr)
             continue
-        if not result.found and status == 0:
+        planned = expected is None or (result.found and result.id == expected)
+        if not (result.found and planned) and status == 0:
             status = 1
         if args.json:
             out = result.to_dict()
             out.pop("stages", None)
+            if expected is not None:
+                out.update(expected_id=expected, matches=result.found and result.id == expected)
             out["stages"] = result.stages
             print(json.dumps(out), flush=True)
         elif result.found:
+            verdict = "" if expected is None else "  the planned ID" if planned else f"  NOT the planned ID {expected}"
             print(f"{image}: id {result.id}  bits {result.bits}  check {result.check}  "
-                  f"confidence {result.confidence:.2f}  paths {result.paths}  {result.seconds:.3f} s", flush=True)
+                  f"confidence {result.confidence:.2f}  paths {result.paths}  {result.seconds:.3f} s{verdict}",
+                  flush=True)
         else:
             print(f"{image}: no tag found ({result.reason})  {result.seconds:.3f} s", flush=True)
     return status
