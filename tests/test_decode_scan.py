@@ -501,3 +501,127 @@ def test_fit_log_m_equals_one_start_at_a_time():
             got = fit_log_m(x, math.log(4), iterations)
             assert got is not None and got == reference_fit_log_m(x, math.log(4), iterations)
     assert fit_log_m(np.abs(rng.normal(0, 0.1, 20)), math.log(4)) is None
+
+
+def reference_read_levels(logl, log_m, order=1):
+    """read_levels as first written: one row after the other, the pair bits as a string."""
+    z, margin, contrast = scan.two_levels(logl, order)
+    out = []
+    for zr, mr, c in zip(z, margin, contrast):
+        if not 0.5 * log_m < c < 1.6 * log_m:
+            out.append(None)
+            continue
+        pair_bits = "".join("1" if a != b else "0" for a, b in zip(zr[:-1], zr[1:]))
+        forwards = zr[0] == 0 and zr[1] == 0 and pair_bits[-1] == "1"
+        backwards = zr[-1] == 0 and zr[-2] == 0 and pair_bits[0] == "1"
+        data = codec.frame_from_pair_bits(pair_bits) if forwards != backwards else None
+        if not data:
+            out.append(None)
+            continue
+        bit_margin = np.minimum(mr[:-1], mr[1:])
+        out.append((data, bit_margin[1:-1] if forwards else bit_margin[::-1][1:-1]))
+    return out
+
+
+def reference_vote(strings):
+    """vote as first written: the strings added one after the other."""
+    weight = {}
+    for string in strings:
+        weight[string[1]] = weight.get(string[1], 0) + 1
+    ones = np.zeros(len(strings[0][0]))
+    total = 0.0
+    for string in strings:
+        w = 1.0 / weight[string[1]]
+        ones += w * (np.frombuffer(string[0].encode(), np.uint8) == ord("1"))
+        total += w
+    share = ones / total
+    bits = "".join("1" if s > 0.5 else "0" for s in share)
+    agreement = float(np.min(np.maximum(share, 1 - share)))
+    exact = len({string[1] for string in strings if string[0] == bits})
+    margin = float(np.min(np.median(np.stack([string[2] for string in strings]), axis=0)))
+    return bits, agreement, len(weight), exact, margin
+
+
+def reference_normal_field(value, mask, width):
+    """normal_field as first written."""
+    f = np.where(mask, np.clip(value, 0, 1) - 0.5, 0).astype(np.float32)
+    f = cv2.GaussianBlur(f, (0, 0), max(0.8, width / 3))
+    gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3)
+    rho = max(1.5, 1.5 * width)
+    jxx = cv2.GaussianBlur(gx * gx, (0, 0), rho)
+    jxy = cv2.GaussianBlur(gx * gy, (0, 0), rho)
+    jyy = cv2.GaussianBlur(gy * gy, (0, 0), rho)
+    theta = 0.5 * np.arctan2(2 * jxy, jxx - jyy)
+    coherence = np.sqrt((jxx - jyy) ** 2 + 4 * jxy ** 2) / (jxx + jyy + 1e-12)
+    return np.cos(theta).astype(np.float32), np.sin(theta).astype(np.float32), coherence.astype(np.float32)
+
+
+def test_read_levels_equals_the_row_loop():
+    rng = np.random.default_rng(7)
+    log_m = math.log(2)
+    read = 0
+    for n in (2, 3, 4, 5, 9, 20, 35):
+        rows = []
+        for _ in range(40):
+            data = "".join(rng.choice(["0", "1"], max(1, n - 3)))
+            level = np.cumsum([0] + [int(b) for b in "0" + data + "1"])[:n] % 2  # thin first, guard bits 0 … 1
+            row = level * log_m + rng.normal(0, rng.choice([0.05, 0.3]), n) + rng.normal(0, 0.1) * np.linspace(-1, 1, n)
+            rows.append(row[::-1] if rng.random() < 0.5 else row)  # read either way
+            rows.append(rng.normal(0, 0.5, n))  # no string
+        block = np.array(rows) + 1.5
+        got, want = scan.read_levels(block, log_m), reference_read_levels(block, log_m)
+        assert len(got) == len(want)
+        for a, b in zip(got, want):
+            assert (a is None) == (b is None)
+            if a is not None:
+                assert a[0] == b[0]
+                np.testing.assert_array_equal(a[1], b[1])
+                read += 1
+    assert read > 150
+
+
+def test_vote_equals_one_string_at_a_time():
+    rng = np.random.default_rng(8)
+    for _ in range(300):
+        count, length = int(rng.integers(1, 400)), int(rng.integers(1, 40))
+        p = rng.random(length)
+        strings = [("".join(np.where(rng.random(length) < p, "1", "0")), (int(k), 0), rng.random(length))
+                   for k in rng.integers(0, max(1, count // 3), count)]
+        assert scan.vote(strings) == reference_vote(strings)
+
+
+def test_profile_runs_merge_speckle_as_the_one_profile_code():
+    rng = np.random.default_rng(9)
+    rows = [np.repeat(rng.random(int(rng.integers(1, 40))), rng.integers(1, 6, 1)).astype(np.float32)
+            for _ in range(300)] + [np.zeros(0, np.float32), np.float32([0.2]), np.float32([0.2, 0.9, 0.1])]
+    values, offsets = ragged(rows)
+    for step, shortest in ((1.0, 1.5), (0.75, 1.0), (1.0, 4.0)):
+        runs = prof.profile_runs(values, offsets, step, shortest)
+        tangled = 0
+        for r, row in enumerate(rows):
+            lengths, centres = reference_run_lengths(row, step, shortest)
+            a, b = runs.offsets[r], runs.offsets[r + 1]
+            np.testing.assert_array_equal(runs.lengths[a:b], lengths)
+            np.testing.assert_array_equal(runs.centres[a:b], centres)
+            raw = reference_run_lengths(row, step, 0.0)[0] < shortest
+            tangled += bool(np.any(raw[1:] & raw[:-1]))  # two speckles side by side: merged one after the other
+        assert tangled > 10
+
+
+def test_standing_out_rows_equals_the_sliding_window_for_any_window():
+    rng = np.random.default_rng(10)
+    rows = [rng.normal(0, 1, int(n)).round(1) for n in rng.integers(0, 30, 200)]  # (rounded: ties)
+    logl, offsets = ragged(rows)
+    for local_runs in (1, 2, 3, 4, 6):
+        above = scan.standing_out_rows(logl, offsets, local_runs)
+        for r, row in enumerate(rows):
+            np.testing.assert_array_equal(above[offsets[r]:offsets[r + 1]], reference_standing_out(row, local_runs))
+
+
+def test_normal_field_equals_the_first_code(traced):
+    value, mask = traced[3][:2]
+    for width in (2.0, 6.0):
+        for got, want in zip(prof.normal_field(value, mask, width), reference_normal_field(value, mask, width)):
+            assert got.dtype == np.float32
+            np.testing.assert_array_equal(got.view(np.int32), want.view(np.int32))  # the signs of zeros too

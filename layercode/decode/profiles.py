@@ -33,7 +33,8 @@ def normal_field(value: np.ndarray, mask: np.ndarray, width: float):
     """Stripe normals (nx, ny) and coherence (0–1), float32 H×W, from the structure tensor
     of ``value`` (gradient scale ``width``/3 px, averaging scale 1.5 ``width`` px). The sign
     of a normal is arbitrary."""
-    f = np.where(mask, np.clip(value, 0, 1) - 0.5, 0).astype(np.float32)
+    f = (np.clip(value, 0, 1) - 0.5).astype(np.float32, copy=False)
+    f = cv2.copyTo(f, np.asarray(mask, bool).view(np.uint8), np.zeros_like(f))  # 0 outside the mask
     f = cv2.GaussianBlur(f, (0, 0), max(0.8, width / 3))
     gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3)
@@ -41,9 +42,10 @@ def normal_field(value: np.ndarray, mask: np.ndarray, width: float):
     jxx = cv2.GaussianBlur(gx * gx, (0, 0), rho)
     jxy = cv2.GaussianBlur(gx * gy, (0, 0), rho)
     jyy = cv2.GaussianBlur(gy * gy, (0, 0), rho)
-    theta = 0.5 * np.arctan2(2 * jxy, jxx - jyy)
-    coherence = np.sqrt((jxx - jyy) ** 2 + 4 * jxy ** 2) / (jxx + jyy + 1e-12)
-    return np.cos(theta).astype(np.float32), np.sin(theta).astype(np.float32), coherence.astype(np.float32)
+    diff = jxx - jyy
+    theta = 0.5 * np.arctan2(2 * jxy, diff)
+    coherence = np.sqrt(diff ** 2 + 4 * jxy ** 2) / (jxx + jyy + 1e-12)
+    return tuple(a.astype(np.float32, copy=False) for a in (np.cos(theta), np.sin(theta), coherence))
 
 
 def seed_points(mask: np.ndarray, count: int, border_px: float = 2.0) -> np.ndarray:
@@ -93,7 +95,7 @@ class Profiles(_Rows):
         which = np.asarray(which, np.int64)
         sizes = self.sizes[which]
         index = _ragged_index(self.offsets[which], sizes)
-        return Profiles(self.values[index], self.points[index], row_offsets(sizes))
+        return Profiles(self.values[index], _take_points(self.points, index), row_offsets(sizes))
 
 
 @dataclass(frozen=True)
@@ -130,6 +132,13 @@ def _ragged_index(starts: np.ndarray, sizes: np.ndarray) -> np.ndarray:
     return np.arange(total, dtype=np.int64) + np.repeat(shift, sizes)
 
 
+def _take_points(points: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``points[index]`` of (x, y) float32 rows, each moved as one 8-byte item (fancy
+    indexing a 2-D array is several times slower)."""
+    points = np.ascontiguousarray(points, np.float32)
+    return points.view(np.int64)[index, 0].view(np.float32).reshape(-1, 2)
+
+
 def row_of(offsets: np.ndarray) -> np.ndarray:
     """The row of every element of a ragged array (int64)."""
     return np.repeat(np.arange(len(offsets) - 1, dtype=np.int64), np.diff(offsets))
@@ -146,8 +155,8 @@ def trace_streamlines(value, mask, nx, ny, coherence, seeds, step_px: float = 0.
     (``coherence`` < ``min_coherence``). ``nx``, ``ny``, ``coherence``: float32 H×W
     (:func:`normal_field`); ``seeds`` (x, y) working px.
 
-    Each step gathers the field (nearest pixel) and the value only at the lines still
-    running; the samples are put in profile order once at the end.
+    Each step gathers the field (nearest pixel) only at the lines still running; the
+    samples are put in profile order once at the end and the value read there in one go.
     """
     h, w = value.shape
     s = len(seeds)
@@ -164,12 +173,12 @@ def trace_streamlines(value, mask, nx, ny, coherence, seeds, step_px: float = 0.
     line = np.arange(2 * s, dtype=np.int32)
     usable = mask & (coherence >= min_coherence)
     if turn_cos > 0:  # a zero normal where the field is not usable: |dot| = 0 < turn_cos stops the line
-        field = cv2.merge([np.where(usable, nx, 0).astype(np.float32), np.where(usable, ny, 0).astype(np.float32)])
+        normal = cv2.merge([np.asarray(nx, np.float32), np.asarray(ny, np.float32)])
+        field = cv2.copyTo(normal, np.asarray(usable, bool).view(np.uint8), np.zeros_like(normal))
     else:
         field = cv2.merge([nx, ny, usable.astype(np.float32)])
-    value = np.ascontiguousarray(value, np.float32)
     step = np.float32(step_px)
-    got_lines, got_values, got_x, got_y = [], [], [], []
+    got_lines, got_x, got_y = [], [], []
     for _ in range(max_steps):
         got = cv2.remap(field, x[None], y[None], cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
                         borderValue=(0, 0, 0, 0))[0]
@@ -183,7 +192,6 @@ def trace_streamlines(value, mask, nx, ny, coherence, seeds, step_px: float = 0.
             if not len(line):
                 break
         got_lines.append(line)
-        got_values.append(cv2.remap(value, x[None], y[None], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0])
         got_x.append(x)
         got_y.append(y)
         # the normal flipped to point ahead (sign: ±1, as |dot| ≥ turn_cos > 0 on every running line)
@@ -198,20 +206,24 @@ def trace_streamlines(value, mask, nx, ny, coherence, seeds, step_px: float = 0.
     # step-major records → profile order; at step 0 the backward lines (the last ones) repeat the seed
     n0 = int(np.searchsorted(got_lines[0], s))
     lines = np.concatenate([got_lines[0][:n0]] + got_lines[1:])
-    k = np.repeat(np.arange(len(got_lines), dtype=np.int32), [n0] + [len(a) for a in got_lines[1:]])  # step
+    k = np.repeat(np.arange(len(got_lines)), [n0] + [len(a) for a in got_lines[1:]])  # step
     count = np.bincount(lines, minlength=2 * s)
     forward, back = count[:s], count[s:]
     offsets = row_offsets(forward + back)
-    seed_at = (offsets[:-1] + back).astype(np.int32)  # where a profile's seed sample goes
+    seed_at = offsets[:-1] + back  # where a profile's seed sample goes
     k[lines >= s] *= -1  # the backward line runs towards the profile's start
     where = np.concatenate([seed_at, seed_at])[lines] + k
-    values = np.empty(offsets[-1], np.float32)
-    values[where] = np.concatenate([got_values[0][:n0]] + got_values[1:])
     xy = np.empty((len(where), 2), np.float32)
     xy[:, 0] = np.concatenate([got_x[0][:n0]] + got_x[1:])
     xy[:, 1] = np.concatenate([got_y[0][:n0]] + got_y[1:])
     points = np.empty((offsets[-1], 2), np.float32)
     points.view(np.int64)[where, 0] = xy.view(np.int64)[:, 0]  # (x, y) moved as one 8-byte item
+    # the value at every sample (bilinear), in one go: per sample the same as step by step
+    value = np.ascontiguousarray(value, np.float32)
+    values = np.empty(len(points), np.float32)
+    for i in range(0, len(points), 32000):  # (remap takes fewer than 2¹⁵ columns)
+        values[i:i + 32000] = cv2.remap(value, points[None, i:i + 32000], None, cv2.INTER_LINEAR,
+                                        borderMode=cv2.BORDER_REPLICATE)[0]
     return Profiles(values, points, offsets)
 
 
@@ -231,10 +243,11 @@ def distinct_streamlines(profiles: Profiles, tolerance_px: float) -> Profiles:
     a = np.round(profiles.points[profiles.offsets[ok]] / (2 * tolerance_px)).astype(int)
     b = np.round(profiles.points[profiles.offsets[ok + 1] - 1] / (2 * tolerance_px)).astype(int)
     swap = ((a[:, 0] > b[:, 0]) | ((a[:, 0] == b[:, 0]) & (a[:, 1] > b[:, 1])))[:, None]
-    key = np.concatenate([np.where(swap, b, a), np.where(swap, a, b)], 1)
-    if not len(key):
+    cells = np.concatenate([np.where(swap, b, a), np.where(swap, a, b)], 1)
+    if not len(cells):
         return profiles.take(ok)
-    _, first = np.unique(key, axis=0, return_index=True)
+    cells -= cells.min(0)
+    _, first = np.unique(np.ravel_multi_index(cells.T, cells.max(0) + 1), return_index=True)  # one number per key
     return profiles.take(ok[np.sort(first)])
 
 
@@ -277,15 +290,16 @@ def level_profiles(values: np.ndarray, offsets: np.ndarray, window: int) -> np.n
     sizes = np.diff(offsets)
     if window < 1 or not len(values):
         return values
-    padded = np.where(sizes > 0, sizes + 2 * window, 0)
-    pad_offsets = row_offsets(padded)
-    local = np.arange(pad_offsets[-1], dtype=np.int64) - np.repeat(pad_offsets[:-1] + window, padded)
-    inside = (local >= 0) & (local < np.repeat(sizes, padded))
-    index = np.repeat(offsets[:-1], padded) + np.clip(local, 0, np.repeat(np.maximum(sizes - 1, 0), padded))
-    p = values[index][None]
+    first, last = offsets[:-1][sizes > 0], offsets[1:][sizes > 0] - 1
+    copies = np.ones(len(values), np.int64)
+    copies[first] += window
+    copies[last] += window
+    p = np.repeat(values, copies)[None]
+    at = np.cumsum(copies) - copies  # where the copies of each sample start
+    at[first] += window
     kernel = np.ones((1, 2 * window + 1), np.uint8)
-    hi = cv2.dilate(p, kernel, borderType=cv2.BORDER_REPLICATE)[0][inside]
-    lo = cv2.erode(p, kernel, borderType=cv2.BORDER_REPLICATE)[0][inside]
+    hi = cv2.dilate(p, kernel, borderType=cv2.BORDER_REPLICATE)[0][at]
+    lo = cv2.erode(p, kernel, borderType=cv2.BORDER_REPLICATE)[0][at]
     out = values - (hi + lo) / 2 + np.float32(0.5)
     short = np.repeat(sizes < 3, sizes)  # rows of fewer than 3 samples stay as they are
     out[short] = values[short]
@@ -293,18 +307,21 @@ def level_profiles(values: np.ndarray, offsets: np.ndarray, window: int) -> np.n
 
 
 def _merge_speckle(starts: list, ends: list, step_px: float, min_run_px: float):
-    """The speckle merging of :func:`run_lengths` on one row's runs (lists of boundaries)."""
-    while len(starts):
-        lengths = (np.asarray(ends) - np.asarray(starts)) * step_px
-        i = int(np.argmin(lengths))
-        if lengths[i] >= min_run_px:
+    """The speckle merging of :func:`run_lengths` on one row's runs (lists of boundaries),
+    the shortest run first."""
+    lengths = [(e - s) * step_px for s, e in zip(starts, ends)]
+    while lengths:
+        shortest = min(lengths)
+        if shortest >= min_run_px:
             break
+        i = lengths.index(shortest)
         if i == 0 or i == len(starts) - 1:  # at a line end: its merged run would be cut
             j0, j1 = (0, 2) if i == 0 else (i - 1, i + 1)
-            del starts[j0:j1], ends[j0:j1]
+            del starts[j0:j1], ends[j0:j1], lengths[j0:j1]
         else:
             ends[i - 1] = ends[i + 1]
-            del starts[i:i + 2], ends[i:i + 2]
+            lengths[i - 1] = (ends[i - 1] - starts[i - 1]) * step_px
+            del starts[i:i + 2], ends[i:i + 2], lengths[i:i + 2]
     return np.asarray(starts, np.float64), np.asarray(ends, np.float64)
 
 
@@ -312,8 +329,10 @@ def profile_runs(values: np.ndarray, offsets: np.ndarray, step_px: float = 0.75,
     """:func:`run_lengths` of every profile at once (``values`` end to end, rows at
     ``offsets``): one :class:`Runs` row per profile.
 
-    Crossings and run lengths come from array operations on all rows; only the rows that
-    hold a run shorter than ``min_run_px`` go through the (sequential) speckle merging."""
+    Crossings and run lengths come from array operations on all rows. A short run with no
+    other one within two runs of it merges the same in any order, so those merge all at
+    once; only the rows with two short runs that close go through the (sequential)
+    speckle merging."""
     values = np.asarray(values)
     rows = len(offsets) - 1
     if len(values) < 2:
@@ -329,22 +348,25 @@ def profile_runs(values: np.ndarray, offsets: np.ndarray, step_px: float = 0.75,
     run_row = crow[pair]
     lengths = (ends - starts) * step_px
     sizes = np.bincount(run_row, minlength=rows)
-    bad = np.unique(run_row[lengths < min_run_px])
-    if len(bad):
+    short = np.nonzero(lengths < min_run_px)[0]
+    if len(short):
         run_offsets = row_offsets(sizes)
-        merged = {}
-        for r in bad:
+        srow = run_row[short]
+        tangled = np.unique(srow[1:][(srow[1:] == srow[:-1]) & (np.diff(short) < 3)])
+        one = short[~np.isin(srow, tangled)]
+        at, n = one - run_offsets[run_row[one]], sizes[run_row[one]]
+        inner = (at > 0) & (at < n - 1)
+        ends[one[inner] - 1] = ends[one[inner] + 1]  # the run before takes in the speckle and the run after
+        keep = np.ones(len(starts), bool)
+        keep[one] = False
+        keep[one[at < n - 1] + 1] = False
+        keep[one[(at == n - 1) & (at > 0)] - 1] = False  # (at the line's end a speckle goes with the run before)
+        for r in tangled.tolist():
             a, e = run_offsets[r], run_offsets[r + 1]
-            merged[r] = _merge_speckle(list(starts[a:e]), list(ends[a:e]), step_px, min_run_px)
-            sizes[r] = len(merged[r][0])
-        clean = ~np.isin(run_row, bad)
-        out_offsets = row_offsets(sizes)
-        where = out_offsets[run_row[clean]] + (np.nonzero(clean)[0] - run_offsets[run_row[clean]])
-        new_starts, new_ends = np.empty(out_offsets[-1]), np.empty(out_offsets[-1])
-        new_starts[where], new_ends[where] = starts[clean], ends[clean]
-        for r, (s, e) in merged.items():
-            new_starts[out_offsets[r]:out_offsets[r + 1]] = s
-            new_ends[out_offsets[r]:out_offsets[r + 1]] = e
-        starts, ends = new_starts, new_ends
+            s, f = _merge_speckle(list(starts[a:e]), list(ends[a:e]), step_px, min_run_px)
+            starts[a:a + len(s)], ends[a:a + len(s)] = s, f
+            keep[a + len(s):e] = False
+        starts, ends = starts[keep], ends[keep]
+        sizes = np.bincount(run_row[keep], minlength=rows)
         lengths = (ends - starts) * step_px
     return Runs(lengths, (starts + ends) / 2, row_offsets(sizes))

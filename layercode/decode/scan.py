@@ -37,8 +37,8 @@ from layercode import codec
 from layercode.decode import segment
 from layercode.decode.io import Photo, photo_from_array, resize_by
 from layercode.decode.levels import two_levels
-from layercode.decode.profiles import (Runs, distinct_streamlines, level_profiles, normal_field, profile_runs,
-                                       row_of, seed_points, trace_streamlines)
+from layercode.decode.profiles import (Runs, _ragged_index, distinct_streamlines, level_profiles, normal_field,
+                                       profile_runs, row_of, row_offsets, seed_points, trace_streamlines)
 from layercode.decode.result import vote_confidence
 from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
@@ -122,10 +122,11 @@ class Colours:
 def fit_colours(rgb: np.ndarray, mask: np.ndarray, max_samples: int = 20000) -> Colours | None:
     """2-means on the gamma-encoded RGB of the ``mask`` pixels; None with too few pixels or
     a cluster under 3 % of them."""
-    n = int(mask.sum())
-    if n < 50:
+    inside = np.flatnonzero(mask)
+    if len(inside) < 50:
         return None
-    px = rgb[mask][:: max(1, n // max_samples)].astype(np.float32) / np.float32(255)
+    inside = inside[:: max(1, len(inside) // max_samples)]
+    px = np.take(rgb.reshape(-1, 3), inside, axis=0).astype(np.float32) / np.float32(255)  # (faster than rgb[mask])
     criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 1e-4)
     cv2.setRNGSeed(0)
     _, label, centres = cv2.kmeans(px, 2, None, criteria, 2, cv2.KMEANS_PP_CENTERS)
@@ -159,6 +160,11 @@ def stripe_width(labels: np.ndarray) -> float:
     return float(np.median(runs)) if len(runs) >= 20 else float("nan")
 
 
+def _rgb(image: np.ndarray) -> np.ndarray:
+    """The RGB of an RGB or RGBA uint8 image, contiguous (cvtColor: much faster than a copy of [..., :3])."""
+    return cv2.cvtColor(image, cv2.COLOR_RGBA2RGB) if image.shape[2] == 4 else np.ascontiguousarray(image)
+
+
 def _object(rgb: np.ndarray, alpha, grey: bool, background=None):
     if alpha is None and background is None:
         background = segment.estimate_background(rgb)
@@ -181,7 +187,7 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     probe = min(1.0, settings.probe_side_px / max(h0, w0))
     small = resize_by(image, probe, "linear")
     alpha = None if photo.alpha is None else small[..., 3].astype(np.float32) / 255
-    rgb = np.ascontiguousarray(small[..., :3])
+    rgb = _rgb(small)
     mask, background = _object(rgb, alpha, photo.grey)
     colours = fit_colours(rgb, mask)
     if colours is None:
@@ -197,14 +203,14 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     stages["layer_width_px"] = round(width_full, 2)
     if width_full < settings.min_stripe_px:
         return f"stripes are {width_full:.1f} px wide: too fine to read"
-    ys, xs = np.nonzero(mask)
+    ys, xs = np.flatnonzero(mask.any(1))[[0, -1]], np.flatnonzero(mask.any(0))[[0, -1]]  # the object's box
     pad = 8
-    x0, y0 = max(0, int(xs.min() / probe) - pad), max(0, int(ys.min() / probe) - pad)
-    x1, y1 = min(w0, int((xs.max() + 1) / probe) + pad), min(h0, int((ys.max() + 1) / probe) + pad)
+    x0, y0 = max(0, int(xs[0] / probe) - pad), max(0, int(ys[0] / probe) - pad)
+    x1, y1 = min(w0, int((xs[1] + 1) / probe) + pad), min(h0, int((ys[1] + 1) / probe) + pad)
     scale = min(settings.max_upscale, settings.target_width_px / width_full)
     crop = resize_by(image[y0:y1, x0:x1], scale, "linear")
     alpha = None if photo.alpha is None else crop[..., 3].astype(np.float32) / 255
-    rgb = np.ascontiguousarray(crop[..., :3])
+    rgb = _rgb(crop)
     mask, _ = _object(rgb, alpha, photo.grey, background)
     value = colours.value(rgb)
     width = width_full * scale
@@ -297,17 +303,26 @@ def standing_out_rows(logl: np.ndarray, offsets: np.ndarray, local_runs: int = 4
     logl = np.asarray(logl, np.float64)
     sizes = np.diff(offsets)
     out = np.zeros(len(logl))
-    long = np.repeat(sizes >= local_runs + 2, sizes)
-    at = np.nonzero(long)[0]
-    if not len(at):
+    long = np.nonzero(sizes >= local_runs + 2)[0]
+    if not len(long):
         return out
-    row = row_of(offsets)[at]
-    start, n = offsets[row], sizes[row]
-    local = (at - start)[:, None] + np.arange(-local_runs, local_runs + 1)
-    local = np.abs(local)  # ends reflected without repeating the end run
-    local = np.where(local > n[:, None] - 1, 2 * (n[:, None] - 1) - local, local)
-    windows = logl[start[:, None] + local]
-    out[at] = logl[at] - np.partition(windows, local_runs // 2, axis=1)[:, local_runs // 2]
+    n, start = sizes[long], offsets[long]
+    # the long rows end to end, each between its ends reflected (without repeating the end run)
+    padded = row_offsets(n + 2 * local_runs)
+    local = np.abs(np.arange(padded[-1]) - np.repeat(padded[:-1] + local_runs, n + 2 * local_runs))
+    last = np.repeat(n - 1, n + 2 * local_runs)
+    seq = logl[np.repeat(start, n + 2 * local_runs) + np.where(local > last, 2 * last - local, local)]
+    # in every window (one from each element of seq on) its local_runs // 2 + 1 smallest values, in order
+    width, k = 2 * local_runs + 1, local_runs // 2
+    m = len(seq) - width + 1
+    low = [np.full(m, np.inf) for _ in range(k + 1)]
+    for i in range(width):
+        v = seq[i:i + m]
+        for j in range(k, 0, -1):
+            low[j] = np.minimum(low[j], np.maximum(low[j - 1], v))
+        low[0] = np.minimum(low[0], v)
+    at = _ragged_index(start, n)
+    out[at] = logl[at] - low[k][_ragged_index(padded[:-1], n)]
     return out
 
 
@@ -350,20 +365,21 @@ def read_levels(logl: np.ndarray, log_m: float, order: int = 1) -> list:
     directions) with two thin layers and the guard bits 0 … 1.
     """
     z, margin, contrast = two_levels(logl, order)
-    out = []
-    for zr, mr, c in zip(z, margin, contrast):
-        if not 0.5 * log_m < c < 1.6 * log_m:  # NaN fails too
-            out.append(None)
-            continue
-        pair_bits = "".join("1" if a != b else "0" for a, b in zip(zr[:-1], zr[1:]))
-        forwards = zr[0] == 0 and zr[1] == 0 and pair_bits[-1] == "1"
-        backwards = zr[-1] == 0 and zr[-2] == 0 and pair_bits[0] == "1"
-        data = codec.frame_from_pair_bits(pair_bits) if forwards != backwards else None
-        if not data:
-            out.append(None)
-            continue
-        bit_margin = np.minimum(mr[:-1], mr[1:])
-        out.append((data, bit_margin[1:-1] if forwards else bit_margin[::-1][1:-1]))
+    k, n = np.shape(logl)
+    if n < 4:  # fewer than 3 pair bits: no guard bits around a data bit
+        return [None] * k
+    change = z[:, 1:] != z[:, :-1]  # the pair bits
+    forwards = (z[:, 0] == 0) & (z[:, 1] == 0) & change[:, -1]
+    backwards = (z[:, -1] == 0) & (z[:, -2] == 0) & change[:, 0]  # (never both: change[:, -1] differs)
+    ok = np.nonzero((0.5 * log_m < contrast) & (contrast < 1.6 * log_m) & (forwards | backwards))[0]
+    ahead = forwards[ok, None]
+    bits = np.where(ahead, change[ok], change[ok, ::-1])[:, 1:-1]
+    bit_margin = np.minimum(margin[ok, :-1], margin[ok, 1:])
+    bit_margin = np.where(ahead, bit_margin, bit_margin[:, ::-1])[:, 1:-1]
+    text = (bits.view(np.uint8) + ord("0")).tobytes().decode()
+    out = [None] * k
+    for q, r in enumerate(ok.tolist()):
+        out[r] = (text[q * (n - 3):(q + 1) * (n - 3)], bit_margin[q])
     return out
 
 
@@ -391,13 +407,12 @@ def vote(strings: list[tuple]):
     weight: dict = {}
     for string in strings:
         weight[string[1]] = weight.get(string[1], 0) + 1
-    length = len(strings[0][0])
-    ones = np.zeros(length)
+    w = [1.0 / weight[string[1]] for string in strings]
     total = 0.0
-    for string in strings:
-        w = 1.0 / weight[string[1]]
-        ones += w * (np.frombuffer(string[0].encode(), np.uint8) == ord("1"))
-        total += w
+    for v in w:
+        total += v
+    ones = np.frombuffer("".join(string[0] for string in strings).encode(), np.uint8) == ord("1")
+    ones = np.cumsum(np.array(w)[:, None] * ones.reshape(len(strings), -1), axis=0)[-1]  # added in string order
     share = ones / total
     bits = "".join("1" if s > 0.5 else "0" for s in share)
     agreement = float(np.min(np.maximum(share, 1 - share)))
@@ -472,6 +487,17 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
         p = row % len(profiles)
         return profiles.points[profiles.offsets[p]:profiles.offsets[p + 1]]
 
+    read = {}  # (first layer's run index, layers) → read_levels of that string: collect re-reads strings
+
+    def read_strings(starts: np.ndarray, n: int) -> list:
+        """:func:`read_levels` of the strings of ``n`` layers from the run indices ``starts``
+        (rows of one batch come out as alone, so strings read before are not read again)."""
+        new = [s for s in starts.tolist() if (s, n) not in read]
+        if new:
+            block = logs[np.array(new)[:, None] + np.arange(n)]
+            read.update(zip([(s, n) for s in new], read_levels(block, log_m, settings.trend_order)))
+        return [read[s, n] for s in starts.tolist()]
+
     def collect(data_bits):
         """Strings of the framed length ``data_bits`` (None: between consecutive markers),
         grouped by length: [(bits, site key, margins, first and last sample, run row)]."""
@@ -479,19 +505,22 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
         rows, first_run, last_run = marker_pairs_rows(above, runs.offsets, log_m, log_n, data_bits, settings.loose)
         layers = last_run - first_run - 1
         found, seen_at = np.unique(layers, return_index=True)
-        for n in found[np.argsort(seen_at)]:  # the lengths in the order first met, as one batch each
+        for n in found[np.argsort(seen_at)].tolist():  # the lengths in the order first met, as one batch each
+            if data_bits is not None and n - 3 != data_bits:
+                continue
             pick = np.nonzero(layers == n)[0]
-            starts = runs.offsets[rows[pick]] + first_run[pick] + 1
-            block = logs[starts[:, None] + np.arange(n)]
-            for k, got in zip(pick, read_levels(block, log_m, settings.trend_order)):
-                if got is None or (data_bits is not None and len(got[0]) != data_bits):
-                    continue
-                p, i, j = int(rows[k]), int(first_run[k]), int(last_run[k])
-                centres, pts = runs.centres[runs.offsets[p]:runs.offsets[p + 1]], points_of(p)
-                first, last = (min(len(pts) - 1, int(round(centres[q]))) for q in (i, j))
-                x, y = pts[first]
-                groups.setdefault(len(got[0]), []).append(
-                    (got[0], (int(x // cell), int(y // cell)), got[1], first, last, p))
+            got = read_strings(runs.offsets[rows[pick]] + first_run[pick] + 1, n)
+            kept = [q for q, g in enumerate(got) if g is not None]
+            if not kept:
+                continue
+            k = pick[kept]
+            p = rows[k]
+            line = p % len(profiles)  # the profile that run row p was read from (points_of)
+            first, last = (np.minimum(profiles.sizes[line] - 1, np.round(runs.centres[at]).astype(int))
+                           for at in (runs.offsets[p] + first_run[k], runs.offsets[p] + last_run[k]))  # marker samples
+            keys = (profiles.points[profiles.offsets[line] + first] // cell).astype(int).tolist()
+            groups[n - 3] = [(got[q][0], tuple(key), got[q][1], a, b, r)
+                             for q, key, a, b, r in zip(kept, keys, first.tolist(), last.tolist(), p.tolist())]
         return groups
 
     groups = collect(want)
