@@ -80,7 +80,7 @@ def read_view(tally, mesh, plan, code: int, view, size: int, reader: str, label:
     from layercode.render import render_plan
 
     rgba = render_plan(mesh, plan, view=view, size=size)
-    photo = photo_from_array(rgba[..., :3], rgba[..., 3])
+    photo = photo_from_array(rgba)
     for into, options, how in ((tally, {}, "no hint"), (planned, plan.decode_options(), "with the plan")):
         if into is None:
             continue

@@ -53,7 +53,7 @@ def test_default_reader_on_rendered_views(shape, view):
 
     mesh, plan = _plan_and_mesh(shape)
     rgba = render.render_plan(mesh, plan, view=view, size=768)
-    result = read_tag(photo_from_array(rgba[..., :3], rgba[..., 3]))
+    result = read_tag(photo_from_array(rgba))
     assert result.found, result.reason
     assert result.id == 7654321 and result.check == "ok" and result.bits == plan.code_bits
 
@@ -94,5 +94,5 @@ def test_a_misframed_string_that_passes_the_crc_on_a_minority_length_is_refused(
     low, high = extent_along(mesh, axis)
     plan = make_plan(high - low, 10_000_037, PayloadFormat(bits=24, check="crc8"), copies=3, axis=axis)
     rgba = render.render_plan(mesh, plan, view=(52.77691400367265, 3.2397851183559077), size=2048)
-    result = read_tag(photo_from_array(rgba[..., :3], rgba[..., 3]))
+    result = read_tag(photo_from_array(rgba))
     assert not result.found or result.id == 10_000_037, f"misread {result.id}"

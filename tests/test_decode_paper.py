@@ -23,7 +23,7 @@ JPEG_SAMPLE = sorted((DATA / "jpeg").glob("*.jpg"))[::20]  # 75 fixed images
 
 FLOOR_SUCCESSFUL = 7   # measured 7 (default reader: profile reader, then the graph decoder)
 FLOOR_FAILED = 1       # measured 1
-FLOOR_JPEG = 48        # measured 49 of the 75; one image of slack for floating-point differences
+FLOOR_JPEG = 53        # measured 54 of the 75; one image of slack for floating-point differences
 
 
 def need(files):
@@ -73,6 +73,28 @@ def test_jpeg_sample_no_confident_misread():
     misread = [p.name for p, r in zip(JPEG_SAMPLE, results) if r.found and r.id != truth(p)]
     assert not misread
     assert sum(r.found for r in results) >= FLOOR_JPEG
+
+
+def test_luma_reads_more_of_the_subsampled_jpegs():
+    """The authors' JPEGs subsample the chroma (4:2:0) and most layers are 2–4 px wide: the
+    profile reader reads their luma (``value`` "luma") and reads more than on the colour axis."""
+    from layercode.decode import read_photo
+    from layercode.decode.scan import ScanSettings, scan_decode
+
+    need(JPEG_SAMPLE)
+    right = {}
+    for name, settings in (("luma", ScanSettings()), ("colour", ScanSettings(luma_widths=0.0))):
+        stages, results = [], []
+        for p in JPEG_SAMPLE:
+            photo = read_photo(p)
+            assert photo.chroma_step == 2
+            stages.append({})
+            results.append(scan_decode(photo, bits=24, check="none", settings=settings, stages=stages[-1]))
+        assert not [p.name for p, r in zip(JPEG_SAMPLE, results) if r is not None and r.id != truth(p)]
+        right[name] = sum(r is not None for r in results)
+        if name == "luma":
+            assert sum(st.get("value") == "luma" for st in stages) >= 50
+    assert right["luma"] >= right["colour"] + 5, right
 
 
 def test_cli_on_a_render():

@@ -625,3 +625,27 @@ def test_normal_field_equals_the_first_code(traced):
         for got, want in zip(prof.normal_field(value, mask, width), reference_normal_field(value, mask, width)):
             assert got.dtype == np.float32
             np.testing.assert_array_equal(got.view(np.int32), want.view(np.int32))  # the signs of zeros too
+
+
+@pytest.mark.parametrize("subsampling, value", [(2, "luma"), (0, "colour")])
+def test_a_subsampled_jpeg_with_thin_stripes_is_read_on_its_luma(tmp_path, subsampling, value):
+    """4:2:0 keeps colour every other pixel: 3 px stripes are read on the luma, a 4:4:4 JPEG
+    on the colour axis; both read the tag."""
+    from PIL import Image
+
+    from layercode.decode import read_photo
+
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_decode_synthetic import CODE, stripe_photo
+
+    img, _, _ = stripe_photo(h_px=2.5, size=420, copies=3, shading=0.2)
+    path = tmp_path / "thin.jpg"
+    Image.fromarray(img).save(path, quality=85, subsampling=subsampling)
+    photo = read_photo(path)
+    assert photo.chroma_step == (2 if subsampling else 1)
+    stages = {}
+    result = scan.scan_decode(photo, bits=24, check="none", stages=stages)
+    assert stages["value"] == value
+    assert result is not None and result.bits == CODE

@@ -89,7 +89,7 @@ def run(args) -> int:
     print(f"2. photo: {args.size}x{args.size} render from azimuth {azimuth:g}°, elevation {elevation:g}° "
           f"in {render_s:.1f} s -> {out / 'photo.png'}")
 
-    result = read_tag(photo_from_array(rgba[..., :3], rgba[..., 3]), keep_detail=True)
+    result = read_tag(photo_from_array(rgba), keep_detail=True)
     overlay = draw_overlay(rgba[..., :3], result)
     _, png = cv2.imencode(".png", cv2.cvtColor(overlay, cv2.COLOR_RGB2BGR))
     write_bytes(out / "overlay.png", png.tobytes())

@@ -21,12 +21,15 @@ MAX_PIXELS = 100_000_000
 @dataclass
 class Photo:
     """A decoded photo: ``rgb`` (H×W×3 uint8), ``alpha`` (H×W float32 in [0, 1]) or None,
-    ``grey`` True when the file had no colour channels."""
+    ``grey`` True when the file had no colour channels, ``chroma_step`` the spacing (px) of
+    the file's colour samples: 2 for a JPEG with subsampled chroma (4:2:0, 4:2:2), whose
+    colours change only every other pixel while its lightness changes at every pixel."""
 
     rgb: np.ndarray
     alpha: np.ndarray | None
     grey: bool = False
     _rgba: np.ndarray | None = None
+    chroma_step: int = 1
 
     @property
     def rgba(self) -> np.ndarray:
@@ -115,6 +118,7 @@ def read_photo(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> Photo:
                     raise LayerCodeError(f"{path} has no pixels ({width}×{height})")
                 img.load()
                 array = _pil_to_array(img)
+                chroma_step = _chroma_step(img)
     except LayerCodeError:
         raise
     except UnidentifiedImageError:
@@ -127,7 +131,18 @@ def read_photo(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> Photo:
                              "the file is damaged or truncated; copy or export it again") from None
     finally:
         Image.MAX_IMAGE_PIXELS = saved
-    return photo_from_array(array)
+    photo = photo_from_array(array)
+    photo.chroma_step = chroma_step
+    return photo
+
+
+def _chroma_step(img) -> int:
+    """2 for a JPEG whose chroma is subsampled (4:2:0 or 4:2:2), else 1."""
+    if getattr(img, "format", None) != "JPEG":
+        return 1
+    from PIL import JpegImagePlugin
+
+    return 2 if JpegImagePlugin.get_sampling(img) in (1, 2) else 1
 
 
 def _pil_to_array(img) -> np.ndarray:

@@ -56,6 +56,7 @@ class ScanSettings:
     max_upscale: float = 4.0
     min_stripe_px: float = 1.2     # narrower stripes at full resolution: refuse
     min_separation: float = 2.0    # colour clusters closer than this (pooled σ): refuse
+    luma_widths: float = 3.0       # stripes narrower than this many chroma samples of a subsampled JPEG: read its luma
     seeds: int = 800               # seeds on a grid over the object
     step_px: float = 1.0           # streamline step
     turn_cos: float = 0.8          # stop where the normal turns by more than acos(turn_cos)
@@ -101,22 +102,38 @@ class ScanResult:
     format: dict = field(default_factory=dict)  # the payload format read (PayloadFormat.to_dict())
 
 
+LUMA = np.array([0.299, 0.587, 0.114])  # Rec. 601 weights: the Y that JPEG keeps at full resolution
+
+
 @dataclass(frozen=True)
 class Colours:
-    """The two colour clusters: centres (2×3, gamma-encoded RGB 0–1, darker first) and the
-    separation of their projections (distance of the means in pooled standard deviations)."""
+    """The two colour clusters: centres (2×3, gamma-encoded RGB 0–1, darker first), the
+    separation of their projections (distance of the means in pooled standard deviations)
+    and the same for their luma alone (``luma_separation``)."""
 
     centres: np.ndarray
     separation: float
+    luma_separation: float = 0.0
 
     def value(self, rgb: np.ndarray) -> np.ndarray:
         """Each pixel's position on the axis from the darker centre (0) to the lighter (1)
         (float32 H×W, not clipped)."""
         c0, c1 = self.centres.astype(np.float32)
         axis = (c1 - c0) / np.float32(np.dot(c1 - c0, c1 - c0) * 255.0)
+        return self._project(rgb, axis, float(np.dot(axis, c0)) * 255.0)
+
+    def luma_value(self, rgb: np.ndarray) -> np.ndarray:
+        """Each pixel's luma placed between the two centres' lumas (0 the darker centre's
+        colour, 1 the other's; float32 H×W, not clipped)."""
+        y0, y1 = self.centres @ LUMA
+        axis = (LUMA / ((y1 - y0) * 255.0)).astype(np.float32)
+        return self._project(rgb, axis, y0 / (y1 - y0))
+
+    @staticmethod
+    def _project(rgb: np.ndarray, axis: np.ndarray, offset: float) -> np.ndarray:
         h, w = rgb.shape[:2]
         flat = cv2.transform(np.ascontiguousarray(rgb, dtype=np.float32), axis[None, :]).reshape(h, w)
-        return flat - np.float32(np.dot(axis, c0) * 255.0)
+        return flat - np.float32(offset)
 
 
 def fit_colours(rgb: np.ndarray, mask: np.ndarray, max_samples: int = 20000) -> Colours | None:
@@ -138,7 +155,10 @@ def fit_colours(rgb: np.ndarray, mask: np.ndarray, max_samples: int = 20000) -> 
     c0, c1 = centres
     t = (px - c0) @ (c1 - c0) / max(float(np.dot(c1 - c0, c1 - c0)), 1e-9)
     pooled = math.sqrt(0.5 * (np.var(t[label == 0]) + np.var(t[label == 1])))
-    return Colours(centres=centres.astype(np.float64), separation=1.0 / max(pooled, 1e-6))
+    y = px @ LUMA.astype(np.float32)
+    pooled_y = math.sqrt(0.5 * (np.var(y[label == 0]) + np.var(y[label == 1])))
+    luma = abs(float(np.mean(y[label == 1]) - np.mean(y[label == 0]))) / max(pooled_y, 1e-6)
+    return Colours(centres=centres.astype(np.float64), separation=1.0 / max(pooled, 1e-6), luma_separation=luma)
 
 
 def stripe_width(labels: np.ndarray) -> float:
@@ -212,9 +232,13 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     alpha = None if photo.alpha is None else crop[..., 3].astype(np.float32) / 255
     rgb = _rgb(crop)
     mask, _ = _object(rgb, alpha, photo.grey, background)
-    value = colours.value(rgb)
+    # A subsampled JPEG keeps colour only every chroma_step px; on stripes a few chroma samples
+    # wide the edges are in its luma alone (when the two colours differ in luma)
+    luma = (photo.chroma_step > 1 and width_full < settings.luma_widths * photo.chroma_step
+            and colours.luma_separation >= settings.min_separation)
+    value = colours.luma_value(rgb) if luma else colours.value(rgb)
     width = width_full * scale
-    stages.update(scale=round(scale, 3), box=[x0, y0, x1, y1], width=round(width, 2))
+    stages.update(scale=round(scale, 3), box=[x0, y0, x1, y1], width=round(width, 2), value="luma" if luma else "colour")
     return value, mask, width, scale, stages
 
 
