@@ -550,10 +550,22 @@ def test_march_and_far_piece_equal_the_plain_versions(kw, max_len):
             got = regions.march(reg.ids, point, direction, region, max_len, score=field, sign=sgn)
             want = reference_march(reg.ids, point, direction, region, max_len, score=field, sign=sgn)
             assert all(same(g, w) for g, w in zip(got, want))
+            lengths_only = regions.march(reg.ids, point, direction, region, max_len, score=field, sign=sgn, pixels=False)
+            assert all(same(g, w) for g, w in zip(lengths_only[:3], want[:3]))
         length, cens, nxt, at, last = got
         assert (~cens).sum() > 100
         assert same(regions.far_piece(bnd, reg.ids, region, nxt, at, last, cens),
                     reference_far_piece(bnd, reg.ids, region, nxt, at, last, cens))
+
+
+def test_median_from_one_partition_equals_np_median():
+    rng = np.random.default_rng(6)
+    for n in list(range(1, 40)) + [999, 1000, 53302]:
+        for values in (rng.random(n).astype(np.float32) * 100, np.round(rng.normal(0, 3, n)),
+                       rng.integers(0, 256, n).astype(np.float32) * np.float32(100 / 255)):
+            assert segment._median(values) == float(np.median(values)), n
+    with np.errstate(invalid="ignore"):
+        assert np.isnan(segment._median(np.r_[rng.random(9), np.nan]))
 
 
 def test_fast_sorts_equal_the_stable_sort():
@@ -644,6 +656,7 @@ def test_walks_in_chunks_read_what_one_walk_at_a_time_reads(monkeypatch):
                           for k, v in groups.items()}
 
     for (graph, *rest), kwargs in calls:
+        assert graph._step_table(0.35)[1] == fresh(graph)._step_table(0.35)[1]  # (links kept flat by build_graph)
         kwargs = {k: v for k, v in kwargs.items() if k != "taken_out"}
         taken_one, taken_many = [], []
         one = flat(walk.collect_paths(fresh(graph), *rest, chunk=1, taken_out=taken_one, **kwargs))

@@ -33,7 +33,7 @@ def test_marker_scores_match_the_definition():
         window = int(rng.integers(1, 6))
         got = walk._marker_scores(thick, 1.0, 0.9, window)
         want = reference_scores(thick.tolist(), 1.0, 0.9, window)
-        assert np.allclose(got, want, equal_nan=False), (trial, got, want)
+        assert got == want, (trial, got, want)  # (the same bits: min/max pick the values themselves)
 
 
 def test_weighted_median():
@@ -224,3 +224,139 @@ def test_strings_of_many_walks_equal_one_walk_at_a_time():
             assert walk.strings_in_walk(graph, walks[-1], rule, pair_length=pair_length) == want[-1]
             found += sum(map(len, want))
     assert found > 200
+
+
+def reference_walks_from(graph, start, delta=0.35, max_steps=80, budget=None, seed=0):
+    """The first walks_from: every step worked out from the links, one at a time."""
+    rng = np.random.default_rng(seed + start)
+    vx_all, vy_all, usable = graph.lists()
+    greedy = True
+    while True:
+        taken = [start]
+        used = {start >> 1}
+        while len(taken) <= max_steps:
+            if budget is not None:
+                if budget[0] <= 0:
+                    return
+                budget[0] -= 1
+            d = taken[-1]
+            options, weights = [], []
+            for e in graph.links.get(d, ()):
+                align = vx_all[d] * vx_all[e] + vy_all[d] * vy_all[e]
+                if align < delta or (e >> 1) in used or not usable[e]:
+                    continue
+                options.append(e)
+                weights.append(align)
+            if not options:
+                break
+            if greedy or len(options) == 1:
+                e = options[weights.index(max(weights))]
+            else:
+                total = sum(weights)
+                pick, acc = rng.random() * total, 0.0
+                e = options[-1]
+                for option, weight in zip(options, weights):
+                    acc += weight
+                    if acc >= pick:
+                        e = option
+                        break
+            taken.append(e)
+            used.add(e >> 1)
+        yield tuple(taken)
+        greedy = False
+
+
+def random_graph(rng, pieces, fan=3, nan=False):
+    """A graph of ``pieces`` pieces with up to ``fan`` random links per crossing, rounded
+    normals (tied alignments), some unmeasured crossings."""
+    m = 2 * pieces
+    v = np.round(rng.normal(0, 1, (m, 2)), 1)
+    v /= np.linalg.norm(v, axis=1, keepdims=True) + 1e-12
+    if nan:
+        v[rng.integers(0, m)] = np.nan
+    s = np.where(rng.random(m) < 0.1, np.nan, rng.normal(0, 1, m))
+    links = {d: rng.integers(0, m, rng.integers(1, fan + 1)).tolist() for d in range(m) if rng.random() < 0.9}
+    return walk.Graph(links, s, s, np.full(m, np.nan), s, v, np.zeros(m, int), np.zeros(m, int))
+
+
+def test_walks_equal_the_first_version_with_the_greedy_walks_made_at_once():
+    """walks_from, with the greedy walks of all starts made beforehand (greedy_walks) or
+    not, yields what one step at a time from the links yields, and leaves the same budget:
+    walkers taking turns on one budget that runs out part-way through a walk."""
+    rng = np.random.default_rng(5)
+    for trial in range(60):
+        graph = random_graph(rng, int(rng.integers(5, 300)), nan=trial % 10 == 9)
+        starts = rng.choice(len(graph.s), size=min(len(graph.s), 40), replace=False).tolist()
+        max_steps, delta = int(rng.integers(0, 30)), float(rng.choice([0.35, -1.0, 0.9]))
+        size = int(rng.choice([10, 100, 5000]))
+        runs = []
+        for mode in ("reference", "alone", "made"):
+            fresh = walk.Graph(graph.links, graph.s, graph.ly, graph.s_end, graph.s_start, graph.v, graph.x, graph.y)
+            if mode == "made":
+                walk.greedy_walks(fresh, starts, delta, max_steps)
+            walks_from = reference_walks_from if mode == "reference" else walk.walks_from
+            budget = [size]
+            walkers = [walks_from(fresh, d, delta, max_steps, budget) for d in starts]
+            got = [[next(w, None) for w in walkers] for _ in range(4)]
+            runs.append((got, budget[0]))
+        assert runs[1] == runs[0] and runs[2] == runs[0], trial
+
+
+def reference_add_slides(links, x, y, v, centres, slide_px, keep=2):
+    """The first _add_slides: every pair of a dead end and a crossing out of its region."""
+    has_links = np.zeros(len(x), bool)
+    has_links[np.fromiter(links.keys(), np.int64, len(links))] = True
+    dead = np.nonzero(~has_links)[0]
+    if dead.size == 0:
+        return
+    cx, cy = centres[:, 0], centres[:, 1]
+    order = np.argsort(x, kind="stable")
+    bounds = np.searchsorted(x[order], np.arange(int(x.max(initial=0)) + 2))
+    lo, hi = bounds[y[dead]], bounds[y[dead] + 1]
+    count = hi - lo
+    d = np.repeat(dead, count)
+    first = np.repeat(lo - np.r_[0, np.cumsum(count)[:-1]], count)
+    out = order[np.arange(int(count.sum())) + first]
+    dx, dy = cx[out >> 1] - cx[d >> 1], cy[out >> 1] - cy[d >> 1]
+    near = np.nonzero(dx * dx + dy * dy <= slide_px * slide_px * (1 + 1e-9))[0]
+    d, out, dx, dy = d[near], out[near], dx[near], dy[near]
+    ahead = dx * v[d, 0] + dy * v[d, 1]
+    dist = np.hypot(dx, dy)
+    ok = ((out >> 1) != (d >> 1)) & (ahead >= 0) & (dist <= slide_px) & ((v[out] * v[d]).sum(1) >= 0.6)
+    d, out, dist = d[ok], out[ok], dist[ok]
+    pick = np.lexsort((dist, d))
+    d, out = d[pick], out[pick]
+    rank = np.arange(len(d)) - np.searchsorted(d, d)
+    for a, b in zip(d[rank < keep].tolist(), out[rank < keep].tolist()):
+        links.setdefault(a, []).append(b)
+
+
+def test_slides_equal_the_first_version():
+    """The slides from the candidates in a strip round each dead end are those from every
+    crossing out of its region (ties in distance, rounded normals, a centre not finite)."""
+    rng = np.random.default_rng(8)
+    slid = 0
+    for trial in range(300):
+        m, regions = int(rng.integers(1, 400)), int(rng.integers(2, 30))
+        a = rng.integers(1, regions, m)
+        b = a + rng.integers(1, 5, m)
+        x, y = np.stack([a, b], 1).ravel(), np.stack([b, a], 1).ravel()
+        normal = rng.normal(0, 1, (m, 2))
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        if trial % 3 == 0:
+            normal = np.round(normal * 2) / 2
+        v = np.stack([normal, -normal], 1).reshape(-1, 2)
+        centres = rng.uniform(0, 100, (m, 2))
+        if trial % 5 == 0:
+            centres = np.round(centres / 5) * 5
+        if trial % 37 == 0:
+            centres[rng.integers(0, m)] = np.nan
+        linked = rng.choice(2 * m, size=int(rng.integers(0, 2 * m)), replace=False)
+        want = {int(k): [int(k) ^ 1] for k in linked}
+        got = {k: list(w) for k, w in want.items()}
+        slide_px = float(rng.choice([rng.uniform(1, 40), 5.0, 10.0]))
+        reference_add_slides(want, x, y, v, centres, slide_px)
+        walk._add_slides(got, x, y, v, centres, slide_px)
+        assert got == want and list(got) == list(want), trial
+        slid += sum(map(len, want.values())) - len(linked)
+    assert slid > 1000

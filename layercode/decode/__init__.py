@@ -19,6 +19,7 @@ import os
 import time
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from layercode import codec
@@ -95,7 +96,8 @@ def _labels_at(photo: Photo, scale: float, model, background, width_px: float | 
         x0, y0, x1, y1 = box
         image = image[y0:y1, x0:x1]
     image = resize_by(image, scale)
-    rgb = image[..., :3]
+    # (a contiguous copy: OpenCV and reshape copy a strided view on every call, ten times slower)
+    rgb = image if photo.alpha is None else cv2.cvtColor(image, cv2.COLOR_RGBA2RGB)
     alpha = None if photo.alpha is None else image[..., 3].astype(np.float32) * np.float32(1 / 255)
     if alpha is None and background is None:
         background = segment.estimate_background(rgb)
@@ -116,7 +118,7 @@ def _labels_at(photo: Photo, scale: float, model, background, width_px: float | 
 
 def _object_box(mask: np.ndarray, probe: float, shape: tuple[int, int], margin_px: int = 8):
     """Bounding box (x0, y0, x1, y1) at full resolution of the probe ``mask``."""
-    ys, xs = np.nonzero(mask)
+    ys, xs = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))  # (the rows and columns used)
     h, w = shape
     x0 = max(0, int(xs.min() / probe) - margin_px)
     y0 = max(0, int(ys.min() / probe) - margin_px)

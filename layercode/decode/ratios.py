@@ -65,11 +65,12 @@ def edge_table(samples: Samples, seg_a: np.ndarray, seg_b: np.ndarray) -> Edges:
     m = len(seg_a)
     edge = samples.segment
     ok = (samples.h_a > 0) & (samples.h_b > 0)
-    r_s = np.log(np.maximum(samples.h_b, 1e-3)) - np.log(np.maximum(samples.h_a, 1e-3))
+    log_a, log_b = np.log(np.maximum(samples.h_a, 1e-3)), np.log(np.maximum(samples.h_b, 1e-3))
+    r_s = log_b - log_a
     both = ok & ~samples.cens_a & ~samples.cens_b
     r, n = _group_median(edge[both], r_s[both], m)
-    log_ha, _ = _group_median(edge[both], np.log(np.maximum(samples.h_a[both], 1e-3)), m)
-    log_hb, _ = _group_median(edge[both], np.log(np.maximum(samples.h_b[both], 1e-3)), m)
+    log_ha, _ = _group_median(edge[both], log_a[both], m)
+    log_hb, _ = _group_median(edge[both], log_b[both], m)
     sel_b = ok & ~samples.cens_a
     b_thicker, _ = _group_median(edge[sel_b], r_s[sel_b], m)
     sel_a = ok & ~samples.cens_b
@@ -187,23 +188,22 @@ def colour_bias(samples: Samples, colour: np.ndarray, max_ratio: float = 1.0, wi
     """
     from layercode.decode.segment import WHITE
 
-    ok = ~samples.cens_a & ~samples.cens_b & (samples.h_a > 0) & (samples.h_b > 0)
-    ok &= np.abs(np.log(np.maximum(samples.h_b, 1e-3) / np.maximum(samples.h_a, 1e-3))) <= max_ratio
+    # the samples measured on both sides (``sel``), and of them those within ``max_ratio``
+    sel = ~samples.cens_a & ~samples.cens_b & (samples.h_a > 0) & (samples.h_b > 0)
+    h_a, h_b = samples.h_a[sel], samples.h_b[sel]
+    ok = np.abs(np.log(np.maximum(h_b, 1e-3) / np.maximum(h_a, 1e-3))) <= max_ratio
     if not ok.any():
         return 0.0, 0
-    b_white = colour[samples.b[ok]] == WHITE
-    h_white = np.where(b_white, samples.h_b[ok], samples.h_a[ok]).astype(np.float64)
-    h_black = np.where(b_white, samples.h_a[ok], samples.h_b[ok]).astype(np.float64)
+    bw = colour[samples.b[sel]] == WHITE
+    hw = np.where(bw, h_b, h_a).astype(np.float64)
+    hb = np.where(bw, h_a, h_b).astype(np.float64)
+    h_white, h_black = hw[ok], hb[ok]
     each = (h_white - h_black) / 4
     delta = float(np.median(each)) if window <= 0 else 0.0
     used = len(each)
     if levels > 0 and window > 0:
         # the start: the difference of the thin-layer levels (the ``levels`` quantile of each
         # colour's thicknesses; marches step whole pixels, so each value is spread over ±0.5)
-        sel = ~samples.cens_a & ~samples.cens_b & (samples.h_a > 0) & (samples.h_b > 0)
-        bw = colour[samples.b[sel]] == WHITE
-        hw = np.where(bw, samples.h_b[sel], samples.h_a[sel]).astype(np.float64)
-        hb = np.where(bw, samples.h_a[sel], samples.h_b[sel]).astype(np.float64)
         jitter = np.random.default_rng(0).uniform(-0.5, 0.5, (2, len(hw)))
         delta = float(np.quantile(hw + jitter[0], levels) - np.quantile(hb + jitter[1], levels)) / 4
         delta = float(np.clip(delta, -limit, limit))
@@ -230,11 +230,12 @@ def threshold_shift(score: np.ndarray, samples: Samples, delta: float, cap: floa
     ±d²/2: a sharp edge has no slope to move along)."""
     import cv2
 
-    gx = cv2.Sobel(score, cv2.CV_32F, 1, 0, ksize=3) / 8
-    gy = cv2.Sobel(score, cv2.CV_32F, 0, 1, ksize=3) / 8
+    gx = cv2.Sobel(score, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(score, cv2.CV_32F, 0, 1, ksize=3)
     pick = slice(None, None, max(1, len(samples) // max_samples))
     pt, nv = samples.point[pick], samples.normal[pick]
-    slope = np.abs(bilinear(gx, pt) * nv[:, 0] + bilinear(gy, pt) * nv[:, 1])
+    # (÷ 8 after the interpolation: a power of two, the same bits as before it)
+    slope = np.abs(bilinear(gx, pt) / 8 * nv[:, 0] + bilinear(gy, pt) / 8 * nv[:, 1])
     wanted = float(delta * np.median(slope)) if len(slope) else 0.0
     return wanted, float(np.clip(wanted, -cap, cap))
 

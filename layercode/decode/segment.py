@@ -71,6 +71,19 @@ def foreground_mask(rgb: np.ndarray, alpha: np.ndarray | None = None, erode_px: 
     return mask
 
 
+def _median(values: np.ndarray) -> float:
+    """``float(np.median(values))`` of a 1-D float array, from one partition (faster)."""
+    if len(values) == 0:
+        return float(np.median(values))
+    k = len(values) // 2
+    part = np.partition(values, k)
+    if np.isnan(part[k:]).any():  # (NaN sorts last)
+        return float(np.median(values))
+    if len(values) % 2:
+        return float(part[k])
+    return float(np.array([part[:k].max(), part[k]]).mean())  # (the mean np.median takes)
+
+
 def reject_highlights_shadows(lightness: np.ndarray, mask: np.ndarray, shadow: float = 0.4,
                               highlight: float = 1.6, rgb: np.ndarray | None = None,
                               washed: float = 0.4) -> np.ndarray:
@@ -87,7 +100,7 @@ def reject_highlights_shadows(lightness: np.ndarray, mask: np.ndarray, shadow: f
     inside = np.flatnonzero(mask)  # everything is decided on the object's pixels only
     step = max(1, len(inside) // 50000)
     light = lightness.ravel()[inside]
-    median = float(np.median(light[::step]))
+    median = _median(light[::step])
     keep = (light >= shadow * median) & (light <= min(97.0, highlight * median))
     if rgb is not None:
         colours = np.take(rgb.reshape(-1, 3), inside, axis=0)  # (np.take: faster than [inside])
@@ -95,7 +108,7 @@ def reject_highlights_shadows(lightness: np.ndarray, mask: np.ndarray, shadow: f
         top = np.maximum(np.maximum(r, g), b)
         spread = top - np.minimum(np.minimum(r, g), b)
         sat = spread.astype(np.float32) / np.maximum(top, 1).astype(np.float32)
-        med_sat = float(np.median(sat[::step]))
+        med_sat = _median(sat[::step])
         keep &= ~((light > median) & (sat < washed * med_sat))
     out = np.zeros(mask.shape, bool)
     out.ravel()[inside] = keep
@@ -246,6 +259,6 @@ def label_colours(features: np.ndarray, model: ColourModel, mask: np.ndarray, sm
     white = (score > 0).astype(np.uint8)
     if smooth >= 3:
         white = cv2.medianBlur(white * 255, smooth) > 127
-    labels = np.where(white, WHITE, BLACK).astype(np.uint8)
-    labels[~mask] = UNUSED
+    labels = np.add(white, BLACK, dtype=np.uint8)  # (WHITE = BLACK + 1)
+    labels *= mask  # (UNUSED = 0)
     return labels

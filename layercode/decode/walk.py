@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter, defaultdict
+from itertools import chain
 from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
@@ -46,6 +47,9 @@ class Graph:
     x: np.ndarray
     y: np.ndarray
     _lists: tuple | None = None
+    _steps: dict = field(default_factory=dict, repr=False)
+    _greedy: dict = field(default_factory=dict, repr=False)
+    _flat: tuple | None = field(default=None, repr=False)  # (every link's from and to, in link order)
 
     def lists(self) -> tuple[list[float], list[float], list[bool]]:
         """(vx, vy, steppable) as Python lists, for the walks' inner loop."""
@@ -53,6 +57,48 @@ class Graph:
             usable = np.isfinite(self.s) | np.isfinite(self.s_end)
             self._lists = (self.v[:, 0].tolist(), self.v[:, 1].tolist(), usable.tolist())
         return self._lists
+
+    def steps(self, d: int, delta: float) -> tuple[list[int], list[int], list[float], int]:
+        """The steps a walk may take from crossing ``d`` (kept): the linked crossings that are
+        measured and aligned (``v_d · v_e ≥ delta``) in link order, their pieces, their
+        alignments and the best aligned of them (−1 when none)."""
+        known, (first, options, pieces, weights, best), _ = self._step_table(delta)
+        got = known.get(d)
+        if got is None:
+            i, j = first[d], first[d + 1]
+            out, align = options[i:j], weights[i:j]
+            top = best[d] if best is not None else out[align.index(max(align))] if out else -1
+            got = known[d] = (out, pieces[i:j], align, top)
+        return got
+
+    def _step_table(self, delta: float):
+        """({crossing: steps, as made so far}, lists: (each crossing's first step in the steps
+        of all crossings in crossing order, those steps, their pieces, their alignments, each
+        crossing's best step (−1: none) or None where an alignment is NaN), the best steps as
+        an array (or None)), worked out for all links at once."""
+        if delta not in self._steps:
+            if self._flat is None:
+                sizes = np.fromiter(map(len, self.links.values()), np.int64, len(self.links))
+                src = np.repeat(np.fromiter(self.links.keys(), np.int64, len(self.links)), sizes)
+                self._flat = src, np.fromiter(chain.from_iterable(self.links.values()), np.int64, len(src))
+            src, dst = self._flat
+            align = self.v[src, 0] * self.v[dst, 0] + self.v[src, 1] * self.v[dst, 1]
+            keep = ~(align < delta) & (np.isfinite(self.s) | np.isfinite(self.s_end))[dst]
+            order = np.argsort(src[keep], kind="stable")  # (each crossing's steps in link order)
+            src, dst, align = src[keep][order], dst[keep][order], align[keep][order]
+            first = np.r_[0, np.cumsum(np.bincount(src, minlength=len(self.s)))]
+            best = None
+            if not np.isnan(align).any():  # the first of the most aligned, as max() and index() find it
+                best = np.full(len(self.s), -1, np.int64)
+                has = np.flatnonzero(first[1:] > first[:-1])
+                if len(has):
+                    top = np.repeat(np.maximum.reduceat(align, first[has]), (first[1:] - first[:-1])[has])
+                    at = np.where(align == top, np.arange(len(align)), len(align))
+                    best[has] = dst[np.minimum.reduceat(at, first[has])]
+            lists = (first.tolist(), dst.tolist(), (dst >> 1).tolist(), align.tolist(),
+                     None if best is None else best.tolist())
+            self._steps[delta] = ({}, lists, best)
+        return self._steps[delta]
 
 
 def build_graph(edges: Edges, samples, min_share: float = 0.2, min_count: int = 2,
@@ -82,6 +128,7 @@ def build_graph(edges: Edges, samples, min_share: float = 0.2, min_count: int = 
     x[0::2], x[1::2] = edges.a, edges.b
     y[0::2], y[1::2] = edges.b, edges.a
     links: dict[int, list[int]] = defaultdict(list)
+    flat: list = []  # (the links' from and to arrays as they are added)
     for side, far, region in ((0, samples.far_b, samples.b), (1, samples.far_a, samples.a)):
         ok = far >= 0
         src = 2 * samples.segment[ok] + side
@@ -91,24 +138,34 @@ def build_graph(edges: Edges, samples, min_share: float = 0.2, min_count: int = 
         src_u, dst_u = pair // (2 * m), pair % (2 * m)
         length = edges.length[src_u // 2]
         need = np.maximum(np.where(length < 4, 1, min_count), min_share * length)
-        for a, b in zip(src_u[count >= need].tolist(), dst_u[count >= need].tolist()):
-            links[a].append(b)
+        _add_runs(links, src_u[count >= need], dst_u[count >= need], flat)
     if centres is not None and slide_px > 0:
-        _add_slides(links, x, y, v, centres, slide_px)
-    return Graph(dict(links), s, ly, s_end, s_start, v, x, y)
+        _add_slides(links, x, y, v, centres, slide_px, flat=flat)
+    src, dst = (np.concatenate(part) for part in zip(*flat)) if flat else (np.zeros(0, np.int64),) * 2
+    return Graph(dict(links), s, ly, s_end, s_start, v, x, y, _flat=(src, dst))
 
 
-def _add_slides(links, x, y, v, centres, slide_px: float, keep: int = 2) -> None:
+def _add_slides(links, x, y, v, centres, slide_px: float, keep: int = 2, flat: list | None = None) -> None:
     has_links = np.zeros(len(x), bool)
     has_links[np.fromiter(links.keys(), np.int64, len(links))] = True
     dead = np.nonzero(~has_links)[0]
     if dead.size == 0:
         return
     cx, cy = centres[:, 0], centres[:, 1]
-    order = np.argsort(x, kind="stable")
+    # the crossings out of each region, in the order of their centres' x; a dead end's
+    # candidates: those out of the region it entered within a strip a little wider than
+    # ±slide_px around its centre (all of them where a centre is not finite)
+    at = cx[np.arange(len(x)) >> 1]
+    order = np.lexsort((at, x))
     bounds = np.searchsorted(x[order], np.arange(int(x.max(initial=0)) + 2))
-    # every (dead end, crossing out of the region it entered) pair, region by region
     lo, hi = bounds[y[dead]], bounds[y[dead] + 1]
+    if np.isfinite(cx).all() and np.isfinite(cy).all():
+        strip = 1.001 * slide_px + 1.0
+        span = float(np.ptp(cx)) + 2 * strip + 4.0
+        key = x[order] * span + (at[order] - cx.min())
+        start = y[dead] * span + (cx[dead >> 1] - cx.min())
+        lo = np.maximum(lo, np.searchsorted(key, start - strip))
+        hi = np.maximum(lo, np.minimum(hi, np.searchsorted(key, start + strip, side="right")))
     count = hi - lo
     d = np.repeat(dead, count)
     first = np.repeat(lo - np.r_[0, np.cumsum(count)[:-1]], count)
@@ -117,15 +174,24 @@ def _add_slides(links, x, y, v, centres, slide_px: float, keep: int = 2) -> None
     dx, dy = cx[out >> 1] - cx[d >> 1], cy[out >> 1] - cy[d >> 1]
     near = np.nonzero(dx * dx + dy * dy <= slide_px * slide_px * (1 + 1e-9))[0]
     d, out, dx, dy = d[near], out[near], dx[near], dy[near]
-    ahead = dx * v[d, 0] + dy * v[d, 1]
-    dist = np.hypot(dx, dy)
-    ok = ((out >> 1) != (d >> 1)) & (ahead >= 0) & (dist <= slide_px) & ((v[out] * v[d]).sum(1) >= 0.6)
-    d, out, dist = d[ok], out[ok], dist[ok]
-    pick = np.lexsort((dist, d))  # per dead end, nearest first (ties: crossing order)
+    vx, vy = v[:, 0], v[:, 1]
+    ok = (dx * vx[d] + dy * vy[d] >= 0) & ((out >> 1) != (d >> 1)) & (vx[out] * vx[d] + vy[out] * vy[d] >= 0.6)
+    d, out, dist = d[ok], out[ok], np.hypot(dx[ok], dy[ok])
+    d, out, dist = d[dist <= slide_px], out[dist <= slide_px], dist[dist <= slide_px]
+    pick = np.lexsort((out, dist, d))  # per dead end, nearest first (ties: crossing order)
     d, out = d[pick], out[pick]
     rank = np.arange(len(d)) - np.searchsorted(d, d)
-    for a, b in zip(d[rank < keep].tolist(), out[rank < keep].tolist()):
-        links.setdefault(a, []).append(b)
+    _add_runs(links, d[rank < keep], out[rank < keep], flat)
+
+
+def _add_runs(links: dict, src: np.ndarray, dst: np.ndarray, flat: list | None = None) -> None:
+    """links[a] = the ``dst`` of each run of one ``a`` in ``src`` (sorted; none of them in
+    ``links`` yet), the dict made in C; (src, dst) appended to ``flat`` when given."""
+    if flat is not None:
+        flat.append((src, dst))
+    first = np.flatnonzero(np.diff(src, prepend=-1)).tolist()
+    runs = map(slice, first, first[1:] + [len(src)])
+    links.update(zip(src[first].tolist(), map(dst.tolist().__getitem__, runs)))
 
 
 @dataclass(frozen=True)
@@ -196,10 +262,25 @@ def direction_evidence(thick: np.ndarray, steps) -> float:
 def make_path(graph: Graph, crossings: tuple[int, ...], bits: str, values, start: int) -> Path:
     """A :class:`Path` for one string of a walk, its reading direction from
     :func:`direction_evidence` on the layers between its markers."""
-    thick, _ = layer_profile(graph, crossings)
-    evidence = direction_evidence(thick[:-1].tolist(), values)
-    forward = (bits[:1] == "0") if evidence == 0 else evidence > 0
-    return Path(crossings, bits, start, values, int(graph.x[start]), forward)
+    return make_paths(graph, [(crossings, bits, values, start)])[0]
+
+
+def make_paths(graph: Graph, strings: list[tuple]) -> list[Path]:
+    """:func:`make_path` of each (crossings, bits, values, start) of ``strings``, their layer
+    profiles all at once (:func:`layer_profiles`)."""
+    if not strings:
+        return []
+    sizes = [len(crossings) for crossings, *_ in strings]
+    ends = np.cumsum(sizes)
+    thick, _ = layer_profiles(graph, np.fromiter(chain.from_iterable(c for c, *_ in strings), np.int64, int(ends[-1])),
+                              ends)
+    thick = thick.tolist()
+    paths = []
+    for (crossings, bits, values, start), end, size in zip(strings, ends.tolist(), sizes):
+        evidence = direction_evidence(thick[end - size: end - 1], values)
+        forward = (bits[:1] == "0") if evidence == 0 else evidence > 0
+        paths.append(Path(crossings, bits, start, values, int(graph.x[start]), forward))
+    return paths
 
 
 def start_crossings(graph: Graph, rule: "StepRule") -> list[tuple[int, int]]:
@@ -217,45 +298,93 @@ def walks_from(graph: Graph, start: int, delta: float = 0.35, max_steps: int = 8
     (best aligned step each time), then randomised ones (a step drawn with weight ∝ its
     alignment). A step needs ``v_in · v_out ≥ delta`` and a measured ratio and never reuses a
     piece; a walk ends where no step is possible or after ``max_steps``. ``budget`` is a
-    one-element list of remaining steps shared by all walks."""
-    rng = np.random.default_rng(seed + start)
-    vx_all, vy_all, usable = graph.lists()
-    links = graph.links
+    one-element list of remaining steps shared by all walks (a step tried and not possible
+    counts too). The greedy walk may have been made already (:func:`greedy_walks`)."""
+    rng, draws = None, []  # (made at the first random step: most walkers never take one)
+    known = graph._step_table(delta)[0]  # (graph.steps, without a call where it is known)
+    budget = [math.inf] if budget is None else budget
+    made = graph._greedy.get((delta, max_steps), {}).get(start)
     greedy = True
     while True:
-        taken = [start]
-        used = {start >> 1}
-        while len(taken) <= max_steps:
-            if budget is not None:
-                if budget[0] <= 0:
-                    return
-                budget[0] -= 1
-            d = taken[-1]
-            vx, vy = vx_all[d], vy_all[d]
-            options, weights = [], []
-            for e in links.get(d, ()):
-                align = vx * vx_all[e] + vy * vy_all[e]
-                if align < delta or (e >> 1) in used or not usable[e]:
-                    continue
-                options.append(e)
-                weights.append(align)
+        taken, done = [start], 0
+        if greedy and made is not None:
+            prefix, cost, ended = made
+            if budget[0] < cost:  # (the steps one at a time would have used it up)
+                budget[0] = 0
+                return
+            budget[0] -= cost
+            if ended:
+                yield prefix
+                greedy = False
+                continue
+            taken, done = list(prefix), cost  # (on from where a piece would be reused)
+        used = {e >> 1 for e in taken}
+        d = taken[-1]
+        room, tried = max_steps - done, 0
+        for tried in range(1, min(room, budget[0]) + 1):  # (a step tried costs one of the budget)
+            options, pieces, weights, d = known.get(d) or graph.steps(d, delta)
+            if not used.isdisjoint(pieces):
+                keep = [i for i, piece in enumerate(pieces) if piece not in used]
+                options, weights = [options[i] for i in keep], [weights[i] for i in keep]
+                if options:
+                    d = options[weights.index(max(weights))]
             if not options:
                 break
-            if greedy or len(options) == 1:
-                e = options[weights.index(max(weights))]
-            else:
+            if not greedy and len(options) > 1:
+                if not draws:  # (the generator's numbers in order, drawn 64 at a time: faster)
+                    rng = rng or np.random.default_rng(seed + start)
+                    draws = rng.random(64).tolist()[::-1]
                 total = sum(weights)
-                pick, acc = rng.random() * total, 0.0
-                e = options[-1]
+                pick, acc = draws.pop() * total, 0.0
+                d = options[-1]
                 for option, weight in zip(options, weights):
                     acc += weight
                     if acc >= pick:
-                        e = option
+                        d = option
                         break
-            taken.append(e)
-            used.add(e >> 1)
+            taken.append(d)
+            used.add(d >> 1)
+        else:
+            if tried < room:  # the budget ran out before the walk's end
+                budget[0] = 0
+                return
+        budget[0] -= tried
         yield tuple(taken)
         greedy = False
+
+
+def greedy_walks(graph: Graph, starts, delta: float = 0.35, max_steps: int = 80) -> None:
+    """The greedy walks of :func:`walks_from` from all ``starts`` at once, kept in the graph
+    for it: each as far as the best step of every crossing takes it, with the budget steps it
+    costs and whether it is complete (else it goes on one step at a time from where the best
+    step's piece was taken before)."""
+    best = graph._step_table(delta)[2]
+    if best is None or (delta, max_steps) in graph._greedy:
+        return
+    starts = np.unique(np.asarray(starts, np.int64))
+    rows = np.full((len(starts), max_steps + 1), -1, np.int64)
+    rows[:, 0] = starts
+    live, at = np.arange(len(starts)), starts
+    for k in range(max_steps):  # every best step, pieces taken before or not
+        if not live.size:
+            break
+        step = best[at]
+        live, at = live[step >= 0], step[step >= 0]
+        rows[live, k + 1] = at
+    # then each walk up to the first crossing on a piece taken before (stable sort: the
+    # later of two equal pieces second; the unused places each a different negative)
+    pieces = np.where(rows >= 0, rows >> 1, -1 - np.arange(max_steps + 1))
+    order = np.argsort(pieces, axis=1, kind="stable")
+    ordered = np.take_along_axis(pieces, order, 1)
+    again = np.where(ordered[:, 1:] == ordered[:, :-1], order[:, 1:], max_steps + 1).min(1, initial=max_steps + 1)
+    size = np.count_nonzero(rows >= 0, axis=1)
+    stuck = again < size  # the best step's piece was taken before
+    size = np.minimum(size, again)
+    made = {}
+    for d, row, n, open_ in zip(starts.tolist(), rows.tolist(), size.tolist(), stuck.tolist()):
+        # cost: one budget step per step taken, and one for the step tried at a dead end
+        made[d] = (row[:n], n - 1, False) if open_ else (tuple(row[:n]), n - 1 + (n - 1 < max_steps), True)
+    graph._greedy[(delta, max_steps)] = made
 
 
 def layer_profile(graph: Graph, walk: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -279,7 +408,7 @@ def layer_profiles(graph: Graph, crossings: np.ndarray, ends: np.ndarray) -> tup
     thick = np.where(np.isfinite(enter) & np.isfinite(leave), (enter + leave) / 2,
                      np.where(np.isfinite(enter), enter, leave))
     last = crossings[ends - 1]
-    sizes = np.diff(np.r_[0, ends])
+    sizes = ends - np.concatenate([[0], ends[:-1]])
     before = np.where(sizes > 1, ends - 2, 0)
     fix = (sizes > 1) & ~np.isfinite(s[ends - 1]) & np.isfinite(graph.s_end[last]) & np.isfinite(thick[before])
     thick[ends[fix] - 1] = thick[ends[fix] - 2] + graph.s_end[last[fix]]
@@ -295,12 +424,19 @@ def _marker_scores_rows(thick: np.ndarray, median: np.ndarray, first_cut: float,
     usable = good & (np.where(good, thick, np.inf) - median[:, None] < first_cut)
     padded = np.full((k, n + 2 * window), np.inf)
     padded[:, window: window + n] = np.where(usable, thick, np.inf)
-    near = np.sort(np.lib.stride_tricks.sliding_window_view(padded, 2 * window + 1, axis=1), axis=2)
     cum = np.zeros((k, n + 1), np.int64)
     np.cumsum(usable, axis=1, out=cum[:, 1:])
     at = np.arange(n)
     count = cum[:, np.minimum(n, at + window + 1)] - cum[:, np.maximum(0, at - window)]
-    level = np.take_along_axis(near, np.minimum(count // 4, 2 * window)[..., None], 2)[..., 0]
+    # the smallest values of each window in order, as many as count // 4 can ask for: each
+    # layer of the window put in turn into the sorted few (min/max, so the values themselves)
+    low = [np.full((k, n), np.inf) for _ in range((2 * window + 1) // 4 + 1)]
+    for i in range(2 * window + 1):
+        x = padded[:, i: i + n]
+        for j in range(len(low) - 1, 0, -1):
+            low[j] = np.minimum(low[j], np.maximum(low[j - 1], x))
+        low[0] = np.minimum(low[0], x)
+    level = np.take_along_axis(np.stack(low, 2), (count // 4)[..., None], 2)[..., 0]
     return np.where(good & (count >= 3), thick - level, -np.inf)
 
 
@@ -346,7 +482,7 @@ def strings_in_walks(graph: Graph, walks: list[tuple[int, ...]], rule: "StepRule
     sizes = np.array([len(walks[r]) for r in rows])
     ends = np.cumsum(sizes)
     starts = ends - sizes
-    idx = np.fromiter((d for r in rows for d in walks[r]), np.int64, int(ends[-1]))
+    idx = np.fromiter(chain.from_iterable(walks[r] for r in rows), np.int64, int(ends[-1]))
     thick, s = layer_profiles(graph, idx, ends)
     # one row per walk, NaN past its end
     k, n = len(rows), int(sizes.max())
@@ -463,7 +599,7 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
                   delta: float = 0.35, max_pairs: int = 130, min_paths: int = 64, agree: float = 0.8,
                   min_starts: int = 3, max_paths: int = 2000, max_tries: int = 8,
                   max_expansions: int = 40000, pair_length: int | None = None,
-                  taken_out: list | None = None, chunk: int = 64) -> tuple[dict[int, list[Path]], int]:
+                  taken_out: list | None = None, chunk: int = 256) -> tuple[dict[int, list[Path]], int]:
     """Walk from every start crossing in turn (round robin), cut each walk into the strings
     between its markers and group the framed strings by data length (only lengths
     ``accept`` allows; ``pair_length`` when the length is known, see :func:`strings_in_walk`).
@@ -476,6 +612,7 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
     (:func:`strings_in_walks`); the result does not depend on ``chunk``.
     """
     budget = [max_expansions]
+    greedy_walks(graph, [d for d, _ in starts], delta, 2 * max_pairs + 8)
     walks = [walks_from(graph, d, delta, 2 * max_pairs + 8, budget) for d, _ in starts]
     tries = {id(w): 0 for w in walks}
     groups: dict[int, list[Path]] = defaultdict(list)
@@ -505,6 +642,12 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
                 got.append(taken)
             fresh = list(dict.fromkeys(t for t in got if t not in walked))
             strings = dict(zip(fresh, strings_in_walks(graph, fresh, rule, pair_length=pair_length)))
+            new = {}  # the paths of the strings not seen before, all at once (with the walk met first)
+            for taken in fresh:
+                for crossings, bits, values in strings[taken]:
+                    if crossings not in seen and crossings not in new:
+                        new[crossings] = (crossings, bits, values, taken[0])
+            paths = dict(zip(new, make_paths(graph, list(new.values()))))
             for taken in got:
                 examined += 1
                 if taken in walked:
@@ -516,7 +659,7 @@ def collect_paths(graph: Graph, starts: list[tuple[int, int]], rule: StepRule, a
                     if crossings in seen:
                         continue
                     seen.add(crossings)
-                    path = make_path(graph, crossings, bits, values, taken[0])
+                    path = paths[crossings]
                     data = path.data_bits
                     if data is None or not accept(len(data)):
                         continue
