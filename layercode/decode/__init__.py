@@ -62,7 +62,9 @@ class Settings:
     accept_orientation: float = 0.9   # weighted share of the strings read in the voted direction
     accept_share: float = 0.34        # share of the starts that read the chosen length
     open_raw_share: float = 0.5       # the same for a raw payload of unknown length
-    checked_share: float = 0.2        # the same with check bits (below accept_share: the raw agreement and margin)
+    checked_share: float = 0.1        # the same with check bits (below accept_share: the raw agreement and
+                                      # margin; below thin_share: the raw exact starts as well)
+    thin_share: float = 0.2
     open_raw_min_bits: int = 8        # shortest raw payload accepted without a length hint
     # With check bits (CRC or Reed–Solomon) a wrong read is caught anyway: looser limits.
     checked_exact: int = 2
@@ -297,9 +299,11 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
                   exact_starts=v.exact, exact_markers=v.exact_markers,
                   min_margin=round(v.min_margin, 3), orientation=round(v.orientation, 3))
     # check bits vouch for the bits; but on a length most starts did not read, a misframed
-    # string passes a CRC-8 one time in 256: there the vote must also hold as a raw one
-    vouched = not fmt.is_raw and share >= settings.accept_share
-    need_exact = settings.accept_exact if fmt.is_raw else settings.checked_exact
+    # string passes a CRC-8 one time in 256: there the vote must also hold as a raw one, and
+    # so where another length is read at more starts (a string cut short by a false marker)
+    most = max(len({p.start for p in g}) for g in groups.values())
+    vouched = not fmt.is_raw and share >= settings.accept_share and v.starts >= most
+    need_exact = settings.accept_exact if fmt.is_raw or share < settings.thin_share else settings.checked_exact
     need_agree = settings.checked_agreement if vouched else settings.accept_agreement
     need_margin = settings.checked_margin if vouched else settings.accept_margin
     reasons = []

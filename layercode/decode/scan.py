@@ -73,7 +73,7 @@ class ScanSettings:
     min_margin: float = 0.3        # every bit's median level margin (raw payloads)
     min_share: float = 0.34        # share of the voting sites (on readable lengths) on the chosen length
     open_share: float = 0.5        # the same for a raw payload without a hint
-    checked_share: float = 0.2     # the same with check bits (below min_share: the raw margin too)
+    checked_share: float = 0.1     # the same with check bits (below min_share: the raw margin too)
     open_raw_min_bits: int = 8     # shortest raw payload accepted without a length hint
 
 
@@ -590,8 +590,9 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
     if agreement < settings.min_agreement:
         reasons.append(f"a bit is uncertain (agreement {agreement:.2f})")
     # check bits vouch for the bits; but on a length most sites did not read, a misframed
-    # string passes a CRC-8 one time in 256: there the vote must also hold as a raw one
-    vouched = not fmt.is_raw and share >= settings.min_share
+    # string passes a CRC-8 one time in 256: there the vote must also hold as a raw one, and
+    # so where another length is read at more sites (a string cut short by a false marker)
+    vouched = not fmt.is_raw and share >= settings.min_share and count >= max(sites[L] for L in readable)
     if margin < (0.0 if vouched else settings.min_margin):
         reasons.append(f"a bit's layers are too close to the thin/thick threshold (margin {margin:.2f})")
     need_share = settings.open_share if open_raw else settings.min_share if fmt.is_raw else settings.checked_share
