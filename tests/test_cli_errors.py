@@ -359,9 +359,11 @@ def test_argparse_refusals(files, tmp_path, template, words):
 def test_an_interrupted_write_leaves_the_old_output(tmp_path, sig, code):
     target = tmp_path / "job.tar.gz"
     target.write_bytes(b"the previous job")
+    # a suite started in the background inherits SIGINT ignored, and Python keeps it ignored
     process = subprocess.Popen([PYTHON, "-m", "layercode", "ember", "build", "shape:box", "--id", "5",
                                 "--layer-um", "25", "-o", str(target)], cwd=ROOT, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
+                               stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 60
         while not any(p.name.endswith(".part") for p in tmp_path.iterdir()):
