@@ -558,6 +558,23 @@ def test_march_and_far_piece_equal_the_plain_versions(kw, max_len):
                     reference_far_piece(bnd, reg.ids, region, nxt, at, last, cens))
 
 
+def test_march_on_wide_images_and_large_ids_equals_the_plain_version():
+    """The other lookups of march: by flat index on images 2**15 px or more wide, int32 ids
+    from 2**16 regions on."""
+    *_, score, labels, reg, bnd = stages_of(**PHOTOS[0])
+    keep = regions.pick_per_group(bnd.segment, 8)
+    point = ((bnd.p[keep] + bnd.q[keep])[:, ::-1] / 2.0).astype(np.float32)
+    direction, region = bnd.normal[keep], bnd.b[keep]
+    wide = np.zeros((reg.ids.shape[0], 2 ** 15 + 7), reg.ids.dtype)
+    wide[:, : reg.ids.shape[1]] = reg.ids
+    many = np.where(reg.ids > 0, reg.ids + 70000, 0).astype(np.int32)
+    for ids, want_region in ((wide, region), (many, region + 70000)):
+        got = regions.march(ids, point, direction, want_region, 30.0)
+        want = reference_march(ids, point, direction, want_region, 30.0)
+        assert all(same(g, w) for g, w in zip(got, want))
+        assert (~got[1]).sum() > 100
+
+
 def test_median_from_one_partition_equals_np_median():
     rng = np.random.default_rng(6)
     for n in list(range(1, 40)) + [999, 1000, 53302]:

@@ -167,7 +167,7 @@ def _decode_one(task, raise_errors: bool = False):
 def _report(outcomes, args: argparse.Namespace) -> int:
     """Print each outcome as it comes (in the images' order); the exit status."""
     status = 0
-    expected = getattr(args, "expected_id", None)
+    expected = args.expected_id
     for image, result, error in outcomes:
         if error is not None:
             status = 2

@@ -19,12 +19,11 @@ import os
 import time
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from layercode import codec
 from layercode.decode import ratios, regions, segment, walk
-from layercode.decode.io import MAX_PIXELS, Photo, photo_from_array, read_photo, resize_by
+from layercode.decode.io import MAX_PIXELS, Photo, photo_from_array, read_photo, resize_by, rgb_part
 from layercode.decode.result import DecodeResult, vote_confidence
 from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
@@ -62,9 +61,8 @@ class Settings:
     accept_orientation: float = 0.9   # weighted share of the strings read in the voted direction
     accept_share: float = 0.34        # share of the starts that read the chosen length
     open_raw_share: float = 0.5       # the same for a raw payload of unknown length
-    checked_share: float = 0.1        # the same with check bits (below accept_share: the raw agreement and
-                                      # margin; below thin_share: the raw exact starts as well)
-    thin_share: float = 0.2
+    checked_share: float = 0.1        # the same with check bits (below accept_share: the raw agreement and margin)
+    thin_share: float = 0.2           # with check bits below this share, the raw exact starts as well
     open_raw_min_bits: int = 8        # shortest raw payload accepted without a length hint
     # With check bits (CRC or Reed–Solomon) a wrong read is caught anyway: looser limits.
     checked_exact: int = 2
@@ -98,8 +96,7 @@ def _labels_at(photo: Photo, scale: float, model, background, width_px: float | 
         x0, y0, x1, y1 = box
         image = image[y0:y1, x0:x1]
     image = resize_by(image, scale)
-    # (a contiguous copy: OpenCV and reshape copy a strided view on every call, ten times slower)
-    rgb = image if photo.alpha is None else cv2.cvtColor(image, cv2.COLOR_RGBA2RGB)
+    rgb = rgb_part(image)
     alpha = None if photo.alpha is None else image[..., 3].astype(np.float32) * np.float32(1 / 255)
     if alpha is None and background is None:
         background = segment.estimate_background(rgb)

@@ -172,3 +172,11 @@ def resize_by(array: np.ndarray, scale: float, upscale: str = "cubic") -> np.nda
     size = (max(1, int(round(w * scale))), max(1, int(round(h * scale))))
     up = cv2.INTER_CUBIC if upscale == "cubic" else cv2.INTER_LINEAR
     return cv2.resize(array, size, interpolation=cv2.INTER_AREA if scale < 1 else up)
+
+
+def rgb_part(image: np.ndarray) -> np.ndarray:
+    """The RGB of an RGB or RGBA uint8 image, contiguous (for RGBA by cvtColor: much faster
+    than a copy of ``[..., :3]``, and OpenCV and reshape copy a strided view on every call)."""
+    import cv2
+
+    return cv2.cvtColor(image, cv2.COLOR_RGBA2RGB) if image.shape[2] == 4 else np.ascontiguousarray(image)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-__all__ = ["Profiles", "Runs", "normal_field", "seed_points", "trace_streamlines", "trace_profiles",
+__all__ = ["Profiles", "Runs", "ragged_index", "normal_field", "seed_points", "trace_streamlines", "trace_profiles",
            "distinct_streamlines", "distinct_profiles", "level_profiles", "level_profile", "profile_runs",
            "run_lengths", "row_offsets", "row_of"]
 
@@ -94,7 +94,7 @@ class Profiles(_Rows):
         """The profiles ``which`` (indices), in that order."""
         which = np.asarray(which, np.int64)
         sizes = self.sizes[which]
-        index = _ragged_index(self.offsets[which], sizes)
+        index = ragged_index(self.offsets[which], sizes)
         return Profiles(self.values[index], _take_points(self.points, index), row_offsets(sizes))
 
 
@@ -122,7 +122,7 @@ def row_offsets(sizes: np.ndarray) -> np.ndarray:
     return out
 
 
-def _ragged_index(starts: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+def ragged_index(starts: np.ndarray, sizes: np.ndarray) -> np.ndarray:
     """The indices ``starts[r] + 0 … sizes[r] − 1`` of every row ``r``, end to end (int64)."""
     sizes = np.asarray(sizes, np.int64)
     total = int(sizes.sum())

@@ -35,10 +35,11 @@ import numpy as np
 
 from layercode import codec
 from layercode.decode import segment
-from layercode.decode.io import Photo, photo_from_array, resize_by
+from layercode.decode.io import Photo, photo_from_array, resize_by, rgb_part
 from layercode.decode.levels import two_levels
-from layercode.decode.profiles import (Runs, _ragged_index, distinct_streamlines, level_profiles, normal_field,
-                                       profile_runs, row_of, row_offsets, seed_points, trace_streamlines)
+from layercode.decode.profiles import (Runs, distinct_streamlines, level_profiles, normal_field,
+                                       profile_runs, ragged_index, row_of, row_offsets, seed_points,
+                                       trace_streamlines)
 from layercode.decode.result import vote_confidence
 from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
@@ -180,11 +181,6 @@ def stripe_width(labels: np.ndarray) -> float:
     return float(np.median(runs)) if len(runs) >= 20 else float("nan")
 
 
-def _rgb(image: np.ndarray) -> np.ndarray:
-    """The RGB of an RGB or RGBA uint8 image, contiguous (cvtColor: much faster than a copy of [..., :3])."""
-    return cv2.cvtColor(image, cv2.COLOR_RGBA2RGB) if image.shape[2] == 4 else np.ascontiguousarray(image)
-
-
 def _object(rgb: np.ndarray, alpha, grey: bool, background=None):
     if alpha is None and background is None:
         background = segment.estimate_background(rgb)
@@ -207,7 +203,7 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     probe = min(1.0, settings.probe_side_px / max(h0, w0))
     small = resize_by(image, probe, "linear")
     alpha = None if photo.alpha is None else small[..., 3].astype(np.float32) / 255
-    rgb = _rgb(small)
+    rgb = rgb_part(small)
     mask, background = _object(rgb, alpha, photo.grey)
     colours = fit_colours(rgb, mask)
     if colours is None:
@@ -230,7 +226,7 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     scale = min(settings.max_upscale, settings.target_width_px / width_full)
     crop = resize_by(image[y0:y1, x0:x1], scale, "linear")
     alpha = None if photo.alpha is None else crop[..., 3].astype(np.float32) / 255
-    rgb = _rgb(crop)
+    rgb = rgb_part(crop)
     mask, _ = _object(rgb, alpha, photo.grey, background)
     # A subsampled JPEG keeps colour only every chroma_step px; on stripes a few chroma samples
     # wide the edges are in its luma alone (when the two colours differ in luma)
@@ -345,8 +341,8 @@ def standing_out_rows(logl: np.ndarray, offsets: np.ndarray, local_runs: int = 4
         for j in range(k, 0, -1):
             low[j] = np.minimum(low[j], np.maximum(low[j - 1], v))
         low[0] = np.minimum(low[0], v)
-    at = _ragged_index(start, n)
-    out[at] = logl[at] - low[k][_ragged_index(padded[:-1], n)]
+    at = ragged_index(start, n)
+    out[at] = logl[at] - low[k][ragged_index(padded[:-1], n)]
     return out
 
 
