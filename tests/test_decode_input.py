@@ -106,6 +106,21 @@ def test_unusual_modes_are_read(tmp_path, mode):
         assert out["found"] and out["id"] == int("100111111010001100111110", 2)
 
 
+def test_the_first_look_is_shrunk_once_and_kept_read_only():
+    from layercode.decode.io import photo_from_array, resize_by
+
+    rgb = np.random.default_rng(1).integers(0, 256, (300, 200, 3), np.uint8)
+    alpha = np.zeros((300, 200), np.float32)
+    alpha[50:250, 40:160] = 1
+    photo = photo_from_array(rgb, alpha)
+    small = photo.shrunk(0.5)
+    assert np.array_equal(small, resize_by(photo.rgba, 0.5)) and small.shape == (150, 100, 4)
+    assert photo.shrunk(0.5) is small and not small.flags.writeable
+    assert photo.shrunk(0.25).shape == (75, 50, 4) and photo.shrunk(0.25) is not small
+    whole = photo_from_array(rgb)
+    assert whole.shrunk(1.0) is whole.rgb and whole.rgb.flags.writeable  # no copy, and the photo stays writable
+
+
 def _good_and_blank(tmp_path):
     """A tagged stripe photo and a one-colour one."""
     img, _ = _stripes()

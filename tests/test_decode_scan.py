@@ -492,14 +492,15 @@ def test_standing_out_and_marker_pairs_rows_equal_the_one_profile_stages():
         assert data_bits == 3 or len(expected) >= 6
 
 
-def test_fit_log_m_equals_one_start_at_a_time():
+def test_fit_log_m_on_counts_equals_one_value_at_a_time():
     rng = np.random.default_rng(4)
+    quarter_bin = 0.85 * math.log(4) / 1024 / 4
     for n, m in ((9000, 2.0), (800, 3.0), (25000, 1.6)):
         x = np.abs(np.concatenate([rng.normal(0, 0.1, n), rng.normal(math.log(m), 0.1, n), rng.random(n // 10)]))
         rng.shuffle(x)
         for iterations in (2, 5, 40):  # few iterations: every update still shows in log M
             got = fit_log_m(x, math.log(4), iterations)
-            assert got is not None and got == reference_fit_log_m(x, math.log(4), iterations)
+            assert got is not None and abs(got - reference_fit_log_m(x, math.log(4), iterations)) < quarter_bin
     assert fit_log_m(np.abs(rng.normal(0, 0.1, 20)), math.log(4)) is None
 
 

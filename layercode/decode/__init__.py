@@ -91,11 +91,11 @@ def _labels_at(photo: Photo, scale: float, model, background, width_px: float | 
                linear: bool = True):
     """(mask, colour model, background, labels) of the photo (cropped to ``box`` = (x0, y0,
     x1, y1) full-resolution px) resized by ``scale``."""
-    image = photo.rgb if photo.alpha is None else photo.rgba
-    if box is not None:
+    if box is None:
+        image = photo.shrunk(scale)
+    else:
         x0, y0, x1, y1 = box
-        image = image[y0:y1, x0:x1]
-    image = resize_by(image, scale)
+        image = resize_by((photo.rgb if photo.alpha is None else photo.rgba)[y0:y1, x0:x1], scale)
     rgb = rgb_part(image)
     alpha = None if photo.alpha is None else image[..., 3].astype(np.float32) * np.float32(1 / 255)
     if alpha is None and background is None:

@@ -30,6 +30,8 @@ class Photo:
     grey: bool = False
     _rgba: np.ndarray | None = None
     chroma_step: int = 1
+    _shrunk: tuple | None = None  # (scale, array) of the last shrunk() call
+
 
     @property
     def rgba(self) -> np.ndarray:
@@ -39,6 +41,18 @@ class Photo:
                 np.clip(self.alpha * 255 + 0.5, 0, 255).astype(np.uint8)
             self._rgba = np.dstack([self.rgb, a])
         return self._rgba
+
+    def shrunk(self, scale: float) -> np.ndarray:
+        """The photo (RGBA where it has alpha, else RGB) resized by ``scale`` ≤ 1 by area
+        averaging, kept for the next call with the same scale: both readers take their first
+        look at the same size. Read-only for the caller."""
+        if self._shrunk is None or self._shrunk[0] != scale:
+            whole = self.rgb if self.alpha is None else self.rgba
+            small = resize_by(whole, scale)
+            if small is not whole:
+                small.flags.writeable = False
+            self._shrunk = (scale, small)
+        return self._shrunk[1]
 
 
 def _scale_to_uint8(array: np.ndarray) -> np.ndarray:
