@@ -621,11 +621,20 @@ def test_standing_out_rows_equals_the_sliding_window_for_any_window():
 
 
 def test_normal_field_equals_the_first_code(traced):
+    """Bit for bit where the tensor is averaged at full size (averaging scale < 4 px); at half
+    size from 4 px on, the normals of the coherent stripes within 0.5° of the full-size ones
+    (0.1° at the 99th percentile) and the coherence within 0.01."""
     value, mask = traced[3][:2]
-    for width in (2.0, 6.0):
-        for got, want in zip(prof.normal_field(value, mask, width), reference_normal_field(value, mask, width)):
-            assert got.dtype == np.float32
-            np.testing.assert_array_equal(got.view(np.int32), want.view(np.int32))  # the signs of zeros too
+    got, want = prof.normal_field(value, mask, 2.0), reference_normal_field(value, mask, 2.0)
+    for a, b in zip(got, want):
+        assert a.dtype == np.float32
+        np.testing.assert_array_equal(a.view(np.int32), b.view(np.int32))  # the signs of zeros too
+    (nx, ny, coh), (rx, ry, rcoh) = prof.normal_field(value, mask, 6.0), reference_normal_field(value, mask, 6.0)
+    assert all(a.dtype == np.float32 and a.shape == value.shape for a in (nx, ny, coh))
+    inside = mask & (rcoh > 0.3)
+    off = np.degrees(np.arccos(np.clip(np.abs(nx * rx + ny * ry), 0, 1)))[inside]
+    assert inside.sum() > 1000 and np.percentile(off, 99) < 0.1 and off.max() < 0.5
+    assert np.abs(coh - rcoh)[inside].max() < 0.01
 
 
 @pytest.mark.parametrize("subsampling, value", [(2, "luma"), (0, "colour")])
