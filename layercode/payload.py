@@ -64,11 +64,13 @@ class PayloadFormat:
 
 @dataclass(frozen=True)
 class PayloadResult:
-    """A decoded payload: ``id`` (None when the check failed), ``check`` and symbols corrected."""
+    """A decoded payload: ``id`` (None when the check failed), ``check``, symbols corrected,
+    and ``blank``: the bits hold no 1 (see :func:`decode_payload`)."""
 
     id: int | None
     check: str  # "ok", "failed" or "none"
     corrected: int = 0
+    blank: bool = False
 
 
 def crc_bits(fmt: PayloadFormat) -> int:
@@ -119,16 +121,26 @@ def encode_payload(value: int, fmt: PayloadFormat = PayloadFormat()) -> str:
         symbols = _symbols(bits, _message_symbols(fmt))
         parity = rs_parity(symbols, fmt.ecc_symbols)
         bits += "".join(_to_bits(s, 4) for s in parity)
+    if "1" not in bits:
+        raise LayerCodeError(f"ID {value} frames to {len(bits)} bits of 0: coding layers all of one thickness, "
+                             "which a print without a tag shows too", "use an ID of 1 or more")
     return bits
 
 
 def decode_payload(bits: str, fmt: PayloadFormat = PayloadFormat()) -> PayloadResult:
-    """Read an ID back; corrects symbol errors when the format carries Reed–Solomon parity."""
+    """Read an ID back; corrects symbol errors when the format carries Reed–Solomon parity.
+
+    A string without a 1 — coding layers all of one thickness, as a print without a tag
+    shows — is no ID (``blank``, check "failed"): a CRC with initial value 0 and RS parity
+    pass it at every length, and no ID frames to it (:func:`encode_payload`).
+    """
     if len(bits) != total_bits(fmt) or any(c not in "01" for c in bits):
         raise LayerCodeError(
             f"expected {total_bits(fmt)} bits for {fmt.bits} ID bits with check {fmt.check} "
             f"and {fmt.ecc_symbols} parity symbols, got {len(bits)}"
         )
+    if "1" not in bits:
+        return PayloadResult(None, "failed", blank=True)
     corrected = 0
     message = bits[: fmt.bits + crc_bits(fmt)]
     if fmt.ecc_symbols:
@@ -140,6 +152,8 @@ def decode_payload(bits: str, fmt: PayloadFormat = PayloadFormat()) -> PayloadRe
             return PayloadResult(None, "failed")
         corrected = sum(a != b for a, b in zip(word, fixed))
         message = "".join(_to_bits(s, 4) for s in fixed[:k])[pad:]
+        if "1" not in message:  # corrected to the all-zero codeword
+            return PayloadResult(None, "failed", corrected, blank=True)
     value = int(message[: fmt.bits], 2)
     if fmt.check == "none":
         return PayloadResult(value, "ok" if fmt.ecc_symbols else "none", corrected)

@@ -96,3 +96,32 @@ def test_a_misframed_string_that_passes_the_crc_on_a_minority_length_is_refused(
     rgba = render.render_plan(mesh, plan, view=(52.77691400367265, 3.2397851183559077), size=2048)
     result = read_tag(photo_from_array(rgba))
     assert not result.found or result.id == 10_000_037, f"misread {result.id}"
+
+
+@pytest.mark.parametrize("view", [(263.0, 49.0), (200.0, 40.0)])
+def test_a_box_whose_lit_top_outshines_its_colours_is_read(view):
+    """A box seen from above: its lit top (one material) and shaded sides (both) differ more
+    in RGB than the two materials do, so 2-means on RGB splits lit from shaded and no
+    stripes are left; the profile reader takes the chromaticity split, whose labels show the
+    stripes, and reads the tag."""
+    render = pytest.importorskip("layercode.render")
+    import numpy as np
+
+    from layercode.decode import photo_from_array
+    from layercode.decode.io import rgb_part
+    from layercode.decode.scan import fit_colours, label_changes, object_mask, scan_decode
+
+    mesh = shapes.box((40.0, 40.0, 50.0))
+    plan = make_plan(float(mesh.bounds[1][2] - mesh.bounds[0][2]), 10000011, copies=3)
+    rgba = render.render_plan(mesh, plan, view=view, size=1280)
+    photo = photo_from_array(rgba)
+    small = photo.shrunk(512 / 1280)
+    rgb = rgb_part(small)
+    mask, _ = object_mask(rgb, small[..., 3].astype(np.float32) / 255, False)
+    by_rgb, by_chroma = fit_colours(rgb, mask), fit_colours(rgb, mask, chroma=True)
+    assert by_rgb.space == "rgb" and by_chroma.space == "chroma"
+    assert label_changes(by_chroma, rgb, mask) > 3 * label_changes(by_rgb, rgb, mask)  # RGB: lit against shaded
+    stages: dict = {}
+    result = scan_decode(photo, stages=stages)
+    assert result is not None, stages.get("reason")
+    assert stages["value"] == "chroma" and result.id == 10000011 and result.check == "ok"

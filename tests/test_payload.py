@@ -20,7 +20,7 @@ def formats(draw):
 
 @given(formats(), st.data())
 def test_round_trip(fmt, data):
-    value = data.draw(st.integers(min_value=0, max_value=(1 << fmt.bits) - 1))
+    value = data.draw(st.integers(min_value=1, max_value=(1 << fmt.bits) - 1))
     bits = encode_payload(value, fmt)
     assert len(bits) == total_bits(fmt)
     result = decode_payload(bits, fmt)
@@ -34,13 +34,32 @@ def test_raw_is_the_authors_layout():
     assert decode_payload(format(11065032, "024b"), PayloadFormat.raw(24)).id == 11065032
 
 
+@given(formats())
+def test_id_0_and_strings_without_a_1_are_no_tag(fmt):
+    """ID 0 frames to zeros in every format (a CRC with initial value 0 and RS parity of zeros
+    are zeros): coding layers of one thickness, as an untagged print shows. It is refused
+    when encoding, and a string of zeros decodes to no ID."""
+    with pytest.raises(LayerCodeError, match="ID of 1 or more"):
+        encode_payload(0, fmt)
+    result = decode_payload("0" * total_bits(fmt), fmt)
+    assert result.blank and result.id is None and result.check == "failed"
+
+
+def test_a_word_corrected_to_zeros_is_no_tag():
+    fmt = PayloadFormat(bits=8, check="crc8", ecc_symbols=2)
+    near_zero = "0" * (total_bits(fmt) - 2) + "11"  # one symbol away from the zero codeword
+    result = decode_payload(near_zero, fmt)
+    assert result.blank and result.id is None
+    assert not decode_payload(encode_payload(1, fmt), fmt).blank
+
+
 def test_known_crc_values():
     # CRC-8/ATM (poly 0x07, init 0) of the byte 0x31 ('1') is 0x97; CRC-16/XMODEM of '1' is 0x2672
     assert crc(0x31, 8, "crc8") == 0x97
     assert crc(0x31, 8, "crc16") == 0x2672
 
 
-@given(st.integers(min_value=0, max_value=(1 << 24) - 1), st.integers(min_value=0, max_value=31))
+@given(st.integers(min_value=1, max_value=(1 << 24) - 1), st.integers(min_value=0, max_value=31))
 def test_crc_detects_any_single_bit_error(value, position):
     fmt = PayloadFormat(bits=24, check="crc8")
     bits = list(encode_payload(value, fmt))
@@ -48,7 +67,7 @@ def test_crc_detects_any_single_bit_error(value, position):
     assert decode_payload("".join(bits), fmt).check == "failed"
 
 
-@given(st.integers(min_value=0, max_value=(1 << 24) - 1), st.randoms(use_true_random=False))
+@given(st.integers(min_value=1, max_value=(1 << 24) - 1), st.randoms(use_true_random=False))
 def test_reed_solomon_corrects_two_symbols(value, rnd):
     fmt = PayloadFormat(bits=24, check="crc8", ecc_symbols=4)
     bits = list(encode_payload(value, fmt))

@@ -27,7 +27,7 @@ def units_between_markers(plan):
 
 @settings(max_examples=60, deadline=None)
 @given(
-    st.integers(min_value=0, max_value=(1 << 24) - 1),
+    st.integers(min_value=1, max_value=(1 << 24) - 1),
     st.floats(min_value=30, max_value=200),
     st.integers(min_value=1, max_value=4),
 )
@@ -59,7 +59,7 @@ def test_plan_with_h_fills_the_height(height, h):
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.integers(min_value=0, max_value=4095), st.sampled_from([(0.1, 2, 0.2), (0.1, 3, 0.3), (0.05, 4, 0.2), (0.12, 2, 0.3)]))
+@given(st.integers(min_value=1, max_value=4095), st.sampled_from([(0.1, 2, 0.2), (0.1, 3, 0.3), (0.05, 4, 0.2), (0.12, 2, 0.3)]))
 def test_printing_grid(value, printing):
     h0, k, first = printing
     plan = make_plan(60.0, value, PayloadFormat(bits=12, check="crc4"), copies=1, printing=Printing(h0, k, first))

@@ -24,7 +24,7 @@ import numpy as np
 from layercode import codec
 from layercode.decode import ratios, regions, segment, walk
 from layercode.decode.io import MAX_PIXELS, Photo, photo_from_array, read_photo, resize_by, rgb_part
-from layercode.decode.result import DecodeResult, vote_confidence
+from layercode.decode.result import BLANK_REASON, DecodeResult, vote_confidence
 from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
 __all__ = ["decode_image", "decode_file", "DecodeResult", "Settings", "read_photo", "photo_from_array"]
@@ -304,7 +304,9 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     need_agree = settings.checked_agreement if vouched else settings.accept_agreement
     need_margin = settings.checked_margin if vouched else settings.accept_margin
     reasons = []
-    if payload.check == "failed":
+    if payload.blank:
+        reasons.append(BLANK_REASON)
+    elif payload.check == "failed":
         reasons.append("the check bits do not match")
     if v.exact < need_exact:
         reasons.append(f"only {v.exact} independent start(s) read exactly these bits")

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+BLANK_REASON = "the string holds no 1: coding layers all of one thickness, as a print without a tag shows"
+
 
 def vote_confidence(agreement: float, margin: float, exact: int, share: float) -> float:
     """Confidence in [0, 1] of a bitwise vote: its weakest bit's agreement, × min(1, 0.5 +

@@ -40,10 +40,11 @@ from layercode.decode.levels import two_levels
 from layercode.decode.profiles import (Runs, distinct_streamlines, level_profiles, normal_field,
                                        profile_runs, ragged_index, row_of, row_offsets, seed_points,
                                        trace_streamlines)
-from layercode.decode.result import vote_confidence
+from layercode.decode.result import BLANK_REASON, vote_confidence
 from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
-__all__ = ["ScanSettings", "ScanResult", "Colours", "fit_colours", "stripe_width", "stripe_value", "fit_log_m",
+__all__ = ["ScanSettings", "ScanResult", "Colours", "chromaticity", "fit_colours", "label_changes", "object_mask",
+           "stripe_width", "stripe_value", "fit_log_m",
            "two_levels", "standing_out_rows", "standing_out", "marker_pairs_rows", "marker_pairs", "read_levels",
            "strings_in_runs", "vote", "scan_decode"]
 
@@ -108,25 +109,34 @@ LUMA = np.array([0.299, 0.587, 0.114])  # Rec. 601 weights: the Y that JPEG keep
 
 @dataclass(frozen=True)
 class Colours:
-    """The two colour clusters: centres (2×3, gamma-encoded RGB 0–1, darker first), the
-    separation of their projections (distance of the means in pooled standard deviations)
-    and the same for their luma alone (``luma_separation``)."""
+    """The two colour clusters: centres (2×3, darker first) in ``space`` — "rgb", the
+    gamma-encoded RGB 0–1, or "chroma", the chromaticity RGB / (R + G + B) — the separation
+    of their projections (distance of the means in pooled standard deviations), and the same
+    for their luma alone (``luma_separation``, from ``rgb_centres``, the clusters' mean RGB)."""
 
     centres: np.ndarray
     separation: float
     luma_separation: float = 0.0
+    space: str = "rgb"
+    rgb_centres: np.ndarray | None = None
 
     def value(self, rgb: np.ndarray) -> np.ndarray:
         """Each pixel's position on the axis from the darker centre (0) to the lighter (1)
         (float32 H×W, not clipped)."""
         c0, c1 = self.centres.astype(np.float32)
+        if self.space == "chroma":  # c · axis with c = (rgb + ε) / Σ(rgb + ε), as two projections
+            axis = (c1 - c0) / np.float32(np.dot(c1 - c0, c1 - c0))
+            eps = np.float32(CHROMA_EPS * 255)
+            along = self._project(rgb, axis, -eps * float(axis.sum()))
+            total = self._project(rgb, np.ones(3, np.float32), -3 * eps)
+            return along / total - np.float32(np.dot(axis, c0))
         axis = (c1 - c0) / np.float32(np.dot(c1 - c0, c1 - c0) * 255.0)
         return self._project(rgb, axis, float(np.dot(axis, c0)) * 255.0)
 
     def luma_value(self, rgb: np.ndarray) -> np.ndarray:
         """Each pixel's luma placed between the two centres' lumas (0 the darker centre's
         colour, 1 the other's; float32 H×W, not clipped)."""
-        y0, y1 = self.centres @ LUMA
+        y0, y1 = (self.centres if self.rgb_centres is None else self.rgb_centres) @ LUMA
         axis = (LUMA / ((y1 - y0) * 255.0)).astype(np.float32)
         return self._project(rgb, axis, y0 / (y1 - y0))
 
@@ -137,29 +147,74 @@ class Colours:
         return flat - np.float32(offset)
 
 
-def fit_colours(rgb: np.ndarray, mask: np.ndarray, max_samples: int = 20000) -> Colours | None:
+CHROMA_EPS = 1e-3  # added to each channel (0–1) before dividing by the sum: black pixels are grey
+
+
+def chromaticity(px: np.ndarray) -> np.ndarray:
+    """(RGB + ε) / Σ(RGB + ε) of n×3 float RGB 0–1."""
+    px = px + np.float32(CHROMA_EPS)
+    return px / px.sum(1, keepdims=True)
+
+
+def _two_means(px: np.ndarray, order: np.ndarray):
+    """(centres 2×k, labels, separation) of 2-means on ``px`` (n×k float32), the cluster of
+    the lower mean ``order`` (n) first; None with a cluster under 3 % or one centre twice
+    (two colours of one chromaticity, e.g. black and white)."""
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 1e-4)
+    cv2.setRNGSeed(0)
+    _, label, centres = cv2.kmeans(px, 2, None, criteria, 2, cv2.KMEANS_PP_CENTERS)
+    label = label.ravel()
+    if min(np.mean(label == 0), np.mean(label == 1)) < 0.03 or np.square(centres[1] - centres[0]).sum() < 1e-9:
+        return None
+    if order[label == 0].mean() > order[label == 1].mean():
+        centres, label = centres[::-1], 1 - label
+    c0, c1 = centres
+    t = (px - c0) @ (c1 - c0) / max(float(np.dot(c1 - c0, c1 - c0)), 1e-9)
+    pooled = math.sqrt(0.5 * (np.var(t[label == 0]) + np.var(t[label == 1])))
+    return centres, label, 1.0 / max(pooled, 1e-6)
+
+
+def fit_colours(rgb: np.ndarray, mask: np.ndarray, max_samples: int = 20000, chroma: bool = False,
+                chroma_changes: float = 1.5) -> Colours | None:
     """2-means on the gamma-encoded RGB of the ``mask`` pixels; None with too few pixels or
-    a cluster under 3 % of them."""
+    a cluster under 3 % of them.
+
+    With ``chroma``, 2-means on their chromaticity too, which names the materials where
+    shading splits the object into lit and shaded faces more than its two colours do: the
+    chromaticity split is taken where its labels change between neighbouring pixels
+    ``chroma_changes`` times as often as the RGB split's (the materials are the split that
+    shows the stripes; a lit face against a shaded one is a single boundary).
+    """
     inside = np.flatnonzero(mask)
     if len(inside) < 50:
         return None
     inside = inside[:: max(1, len(inside) // max_samples)]
     px = np.take(rgb.reshape(-1, 3), inside, axis=0).astype(np.float32) / np.float32(255)  # (faster than rgb[mask])
-    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 1e-4)
-    cv2.setRNGSeed(0)
-    _, label, centres = cv2.kmeans(px, 2, None, criteria, 2, cv2.KMEANS_PP_CENTERS)
-    label = label.ravel()
-    if min(np.mean(label == 0), np.mean(label == 1)) < 0.03:
-        return None
-    if centres[0].sum() > centres[1].sum():
-        centres, label = centres[::-1], 1 - label
-    c0, c1 = centres
-    t = (px - c0) @ (c1 - c0) / max(float(np.dot(c1 - c0, c1 - c0)), 1e-9)
-    pooled = math.sqrt(0.5 * (np.var(t[label == 0]) + np.var(t[label == 1])))
     y = px @ LUMA.astype(np.float32)
+    fit, space, used = _two_means(px, px.sum(1)), "rgb", slice(None)
+    if chroma:
+        few = slice(None, None, max(1, len(px) // 5000))  # (5,000 samples place two clusters)
+        other = _two_means(chromaticity(px[few]), y[few])
+        grid, inner = rgb[::2, ::2], mask[::2, ::2]  # (the changes counted on every other pixel)
+        if other is not None and (fit is None or chroma_changes * label_changes(Colours(fit[0], fit[2]), grid, inner)
+                                  <= label_changes(Colours(other[0], other[2], space="chroma"), grid, inner)):
+            fit, space, used = other, "chroma", few
+    if fit is None:
+        return None
+    centres, label, separation = fit
+    px, y = px[used], y[used]
+    rgb_centres = np.stack([px[label == 0].mean(0), px[label == 1].mean(0)]) if space == "chroma" else centres
     pooled_y = math.sqrt(0.5 * (np.var(y[label == 0]) + np.var(y[label == 1])))
     luma = abs(float(np.mean(y[label == 1]) - np.mean(y[label == 0]))) / max(pooled_y, 1e-6)
-    return Colours(centres=centres.astype(np.float64), separation=1.0 / max(pooled, 1e-6), luma_separation=luma)
+    return Colours(centres=centres.astype(np.float64), separation=separation, luma_separation=luma, space=space,
+                   rgb_centres=rgb_centres.astype(np.float64))
+
+
+def label_changes(colours: Colours, rgb: np.ndarray, mask: np.ndarray) -> int:
+    """How often the label changes between neighbouring ``mask`` pixels (rows and columns)."""
+    white = colours.value(rgb) > 0.5
+    return int(np.count_nonzero((white[:, 1:] != white[:, :-1]) & mask[:, 1:] & mask[:, :-1])
+               + np.count_nonzero((white[1:] != white[:-1]) & mask[1:] & mask[:-1]))
 
 
 def stripe_width(labels: np.ndarray) -> float:
@@ -181,7 +236,9 @@ def stripe_width(labels: np.ndarray) -> float:
     return float(np.median(runs)) if len(runs) >= 20 else float("nan")
 
 
-def _object(rgb: np.ndarray, alpha, grey: bool, background=None):
+def object_mask(rgb: np.ndarray, alpha, grey: bool, background=None):
+    """(mask, background): the object's pixels (alpha, else away from the border colour)
+    without highlights and shadows."""
     if alpha is None and background is None:
         background = segment.estimate_background(rgb)
     mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background)
@@ -204,8 +261,8 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     small = photo.shrunk(probe)
     alpha = None if photo.alpha is None else small[..., 3].astype(np.float32) / 255
     rgb = rgb_part(small)
-    mask, background = _object(rgb, alpha, photo.grey)
-    colours = fit_colours(rgb, mask)
+    mask, background = object_mask(rgb, alpha, photo.grey)
+    colours = fit_colours(rgb, mask, chroma=photo.chroma_step == 1 and not photo.grey)  # (subsampled chroma: too coarse)
     if colours is None:
         return "no object in the photo" if mask.sum() < 50 else "the object does not show two colours"
     stages["colour_separation"] = round(colours.separation, 2)
@@ -227,14 +284,15 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     crop = resize_by(image[y0:y1, x0:x1], scale, "linear")
     alpha = None if photo.alpha is None else crop[..., 3].astype(np.float32) / 255
     rgb = rgb_part(crop)
-    mask, _ = _object(rgb, alpha, photo.grey, background)
+    mask, _ = object_mask(rgb, alpha, photo.grey, background)
     # A subsampled JPEG keeps colour only every chroma_step px; on stripes a few chroma samples
     # wide the edges are in its luma alone (when the two colours differ in luma)
     luma = (photo.chroma_step > 1 and width_full < settings.luma_widths * photo.chroma_step
             and colours.luma_separation >= settings.min_separation)
     value = colours.luma_value(rgb) if luma else colours.value(rgb)
     width = width_full * scale
-    stages.update(scale=round(scale, 3), box=[x0, y0, x1, y1], width=round(width, 2), value="luma" if luma else "colour")
+    stages.update(scale=round(scale, 3), box=[x0, y0, x1, y1], width=round(width, 2),
+                  value="luma" if luma else "chroma" if colours.space == "chroma" else "colour")
     return value, mask, width, scale, stages
 
 
@@ -567,7 +625,9 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
                   margin=round(margin, 3), voted=voted)  # the vote, kept when it is refused
     open_raw = bits is None and fmt.is_raw
     reasons = []
-    if not passed:
+    if payload.blank:
+        reasons.append(BLANK_REASON)
+    elif not passed:
         reasons.append("the check bits do not match")
     if count < settings.min_sites:
         reasons.append(f"only {count} sites read {length} bits")
