@@ -72,6 +72,8 @@ class ScanSettings:
     min_sites: int = 3             # sites that voted for the length
     min_exact: int = 3             # sites whose string equals the vote exactly
     min_agreement: float = 0.6     # weighted majority of every bit
+    checked_agreement: float = 0.5  # the same where check bits pass and checked_exact sites read the vote exactly
+    checked_exact: int = 6
     min_margin: float = 0.3        # every bit's median level margin (raw payloads)
     min_share: float = 0.34        # share of the voting sites (on readable lengths) on the chosen length
     open_share: float = 0.5        # the same for a raw payload without a hint
@@ -633,7 +635,8 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
         reasons.append(f"only {count} sites read {length} bits")
     if exact < settings.min_exact:
         reasons.append(f"only {exact} sites read exactly the voted bits")
-    if agreement < settings.min_agreement:
+    confirmed = passed and not fmt.is_raw and exact >= settings.checked_exact
+    if agreement < (settings.checked_agreement if confirmed else settings.min_agreement):
         reasons.append(f"a bit is uncertain (agreement {agreement:.2f})")
     # check bits vouch for the bits; but on a length most sites did not read, a misframed
     # string passes a CRC-8 one time in 256: there the vote must also hold as a raw one, and

@@ -1,0 +1,47 @@
+"""Our own tags on renders of real meshes from ../shared/data/meshes (skipped where it is absent),
+the cases that set a decoder rule (see docs/decoder.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from layercode.payload import PayloadFormat
+from layercode.plan import make_plan
+
+MESHES = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
+
+
+def _render(name: str, code: int, view: tuple[float, float]):
+    render = pytest.importorskip("layercode.render")
+    path = MESHES / name
+    if not path.is_file():
+        pytest.skip(f"{MESHES} is absent")
+    from layercode.decode import photo_from_array
+    from layercode.mesh import extent_along, load_mesh, longest_axis
+
+    mesh = load_mesh(path)
+    axis = longest_axis(mesh)
+    low, high = extent_along(mesh, axis)
+    plan = make_plan(high - low, code, PayloadFormat(), copies=3, axis=axis)
+    return photo_from_array(render.render_plan(mesh, plan, view=view, size=2048))
+
+
+def test_a_checked_vote_read_exactly_at_many_sites_needs_only_a_majority():
+    """A spool-holder base with many holes (a view of `python -m layercode.bench_meshes`): the
+    profile reader's vote passes CRC-8 and 9 sites read it exactly, but one bit is contested
+    (the weakest bit's majority is 0.56, under the 0.6 asked of raw bits). With passing check
+    bits and ≥ 6 exact sites a strict majority is enough."""
+    from dataclasses import replace
+
+    from layercode.decode.scan import ScanSettings, scan_decode
+
+    photo = _render("VoronDesign__Voron-Trident__STLs__spool_holder__spool_holder_base.ply.gz", 10000005,
+                    (42.40520570821261, -45.35626189892528))
+    stages: dict = {}
+    result = scan_decode(photo, stages=stages)
+    assert result is not None, stages.get("reason")
+    assert result.id == 10000005 and result.check == "ok" and result.exact >= 6
+    strict = scan_decode(photo, settings=replace(ScanSettings(), checked_agreement=0.6))
+    assert strict is None  # the rule is what reads it
