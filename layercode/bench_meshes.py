@@ -3,7 +3,9 @@
 
 Each mesh is printed along its longest axis with 3 copies of a 24-bit ID + CRC-8 (as the
 paper's virtual evaluation does), rendered from views sampled on the sphere without the poles,
-and decoded twice: without a length hint, and with the plan's format (`layercode decode --plan`).
+and decoded three times: without a length hint, with the plan's format (`layercode decode
+--plan`), and as a photo — composited on a grey background with sensor noise, saved as a JPEG
+(quality 90, 4:2:0 chroma, as phones save) and read back from the file without a hint.
 Prints images read, misread (a confident wrong answer), refused, and times.
 """
 
@@ -51,6 +53,7 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
     from layercode.plan import make_plan
 
     tally, planned = Tally(f"meshes {size}², no hint"), Tally(f"meshes {size}², with plan")
+    photos = Tally(f"meshes {size}², JPEG photo")
     skipped = 0
     rng = random.Random(seed)
     fmt = PayloadFormat(bits=24, check="crc8")
@@ -65,30 +68,56 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
             skipped += 1
             continue
         for view in views(per_mesh, rng):
-            read_view(tally, mesh, plan, code, view, size, reader, path.name if verbose else None, planned)
-    return tally, planned, skipped
+            read_view(tally, mesh, plan, code, view, size, reader, path.name if verbose else None, planned, photos)
+    return tally, planned, photos, skipped
 
 
 def read_view(tally, mesh, plan, code: int, view, size: int, reader: str, label: str | None = None,
-              planned=None) -> None:
+              planned=None, photos=None) -> None:
     """Render ``mesh`` tagged by ``plan`` from ``view`` (azimuth, elevation °) at ``size``²,
-    read it with ``reader`` without a length hint and add the outcome to ``tally`` (and, given
-    ``planned``, read it with the plan's format and add that outcome there); ``label``: print
-    the outcome so."""
+    read it with ``reader`` without a length hint and add the outcome to ``tally`` (given
+    ``planned``, read it with the plan's format and add that outcome there; given ``photos``,
+    read it as a JPEG photo, :func:`jpeg_photo`, and add that there); ``label``: print the
+    outcomes so."""
     from layercode.decode import photo_from_array
     from layercode.decode.readers import read_tag
     from layercode.render import render_plan
 
     rgba = render_plan(mesh, plan, view=view, size=size)
     photo = photo_from_array(rgba)
-    for into, options, how in ((tally, {}, "no hint"), (planned, plan.decode_options(), "with the plan")):
+    for into, options, how in ((tally, {}, "no hint"), (planned, plan.decode_options(), "with the plan"),
+                               (photos, {}, "JPEG photo")):
         if into is None:
             continue
-        result = read_tag(photo, reader, **options)
+        result = read_tag(jpeg_photo(rgba) if how == "JPEG photo" else photo, reader, **options)
         into.add(result.found, result.id == code, result.seconds)
         if label is not None:
             print(f"  {label} view {view[0]:.0f},{view[1]:.0f} ({how}): "
                   f"{'refused: ' + result.reason if not result.found else result.id}", file=sys.stderr)
+
+
+def jpeg_photo(rgba, background=(128, 128, 136), noise: float = 2.0, quality: int = 90):
+    """The render ``rgba`` (H×W×4 uint8) as a photo: composited on ``background`` (sRGB) with
+    Gaussian sensor noise (8-bit levels), saved as a JPEG with 4:2:0 chroma and read back by
+    ``read_photo`` (no alpha; the decoder finds the object against the background)."""
+    import os
+    import tempfile
+
+    import numpy as np
+    from PIL import Image
+
+    from layercode.decode import read_photo
+
+    cover = rgba[..., 3:4].astype(np.float32) / 255
+    rgb = rgba[..., :3] * cover + np.float32(background) * (1 - cover)
+    rgb += np.random.default_rng(0).normal(0, noise, rgb.shape).astype(np.float32)
+    handle, path = tempfile.mkstemp(suffix=".jpg")
+    os.close(handle)
+    try:
+        Image.fromarray(np.clip(rgb + 0.5, 0, 255).astype(np.uint8)).save(path, quality=quality, subsampling=2)
+        return read_photo(path)
+    finally:
+        os.unlink(path)
 
 
 SHAPE_VIEWS = [(30.0, 15.0), (100.0, 0.0), (200.0, 25.0), (300.0, -10.0), (60.0, 30.0), (150.0, 10.0)]
@@ -125,9 +154,10 @@ def main(argv=None) -> int:
     if not DATA.is_dir():
         print(f"meshes: skipped, shared data absent ({DATA})")
         return 0
-    tally, planned, skipped = run(args.limit, args.views, args.size, verbose=args.verbose, reader=args.reader)
+    tally, planned, photos, skipped = run(args.limit, args.views, args.size, verbose=args.verbose, reader=args.reader)
     print(tally.line() + (f" ({skipped} meshes too small for the tag)" if skipped else ""))
     print(planned.line())
+    print(photos.line())
     return 0
 
 

@@ -45,3 +45,27 @@ def test_a_checked_vote_read_exactly_at_many_sites_needs_only_a_majority():
     assert result.id == 10000005 and result.check == "ok" and result.exact >= 6
     strict = scan_decode(photo, settings=replace(ScanSettings(), checked_agreement=0.6))
     assert strict is None  # the rule is what reads it
+
+
+def test_a_material_close_to_the_background_keeps_its_layers():
+    """The Voron test cube as a JPEG photo on a grey table: its lit blue-grey layers lie
+    11–30 levels from the background, under half the Otsu cut (20), which dropped the front
+    face. A cut just above the border's own spread keeps 1.6× the pixels, so it is taken."""
+    import numpy as np
+
+    from layercode.bench_meshes import jpeg_photo
+    from layercode.decode import segment
+    from layercode.decode.io import rgb_part
+    from layercode.decode.readers import read_tag
+
+    photo = jpeg_photo(_render("VoronDesign__Voron-2__STLs__Test_Prints__Voron_Design_Cube_v7.ply.gz", 10000026,
+                               (84.00099012511001, -32.41760934921384)).rgba)
+    assert photo.alpha is None and photo.chroma_step == 2
+    rgb = rgb_part(photo.shrunk(0.25))
+    near, otsu = segment.estimate_background(rgb), segment.estimate_background(rgb, lost_share=np.inf)
+    assert near.threshold < otsu.threshold
+    kept = [segment.foreground_mask(rgb, None, 1, b).sum() for b in (near, otsu)]
+    assert kept[0] > 1.5 * kept[1]
+    result = read_tag(photo)
+    assert result.found, result.reason
+    assert result.id == 10000026 and result.check == "ok"

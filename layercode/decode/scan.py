@@ -264,7 +264,8 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     alpha = None if photo.alpha is None else small[..., 3].astype(np.float32) / 255
     rgb = rgb_part(small)
     mask, background = object_mask(rgb, alpha, photo.grey)
-    colours = fit_colours(rgb, mask, chroma=photo.chroma_step == 1 and not photo.grey)  # (subsampled chroma: too coarse)
+    # a subsampled JPEG's colour is as fine as its first look once a look pixel spans a colour sample
+    colours = fit_colours(rgb, mask, chroma=probe * photo.chroma_step <= 1 and not photo.grey)
     if colours is None:
         return "no object in the photo" if mask.sum() < 50 else "the object does not show two colours"
     stages["colour_separation"] = round(colours.separation, 2)

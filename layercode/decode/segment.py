@@ -35,14 +35,23 @@ class Background:
     threshold: float
 
 
-def estimate_background(rgb: np.ndarray) -> Background:
-    """The median colour of the image border and an Otsu threshold (≥ 12 levels) on the
-    distance to it."""
+def estimate_background(rgb: np.ndarray, noise_factor: float = 3.0, lost_share: float = 1.25) -> Background:
+    """The median colour of the image border, and the distance to it above which a pixel is
+    the object: half an Otsu threshold (≥ 12 levels) — or, where a cut just above the
+    border's own spread (``noise_factor`` × its 99th percentile + 4, ≥ 8 levels) keeps
+    ``lost_share`` times as many pixels, that cut: one of the materials is then close to the
+    background's colour (a blue-grey layer on a grey table) and the Otsu cut dropped its
+    layers. Halos and shadows around an object add less (≤ 1.15× on the authors' JPEGs)."""
     border = np.concatenate([rgb[0], rgb[-1], rgb[:, 0], rgb[:, -1]]).astype(np.int16)
     colour = np.median(border, axis=0)
     dist = _distance(rgb, colour)
     otsu, _ = cv2.threshold(dist, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    return Background(tuple(float(c) for c in colour), max(12.0, 0.5 * float(otsu)))
+    loose = max(12.0, 0.5 * float(otsu))
+    spread = float(np.percentile(np.abs(border - np.round(colour).astype(np.int16)).max(1), 99))
+    tight = max(8.0, noise_factor * spread + 4)
+    if tight < loose and np.count_nonzero(dist > tight) >= lost_share * np.count_nonzero(dist > loose):
+        return Background(tuple(float(c) for c in colour), tight)
+    return Background(tuple(float(c) for c in colour), loose)
 
 
 def _distance(rgb: np.ndarray, colour) -> np.ndarray:
