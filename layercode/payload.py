@@ -109,6 +109,9 @@ def encode_payload(value: int, fmt: PayloadFormat = PayloadFormat()) -> str:
     """The framed bit string (MSB first) of ``value``."""
     if not isinstance(value, int) or value < 0:
         raise LayerCodeError(f"the ID must be a non-negative integer (got {value!r})", "e.g. --id 1234")
+    if value == 0:  # zeros in every format: the CRCs start from 0, and RS parity of zeros is zeros
+        raise LayerCodeError("ID 0 frames to bits of 0 only: coding layers all of one thickness, "
+                             "which a print without a tag shows too", "use an ID of 1 or more")
     if value >= 1 << fmt.bits:
         need = value.bit_length()
         raise LayerCodeError(
@@ -121,9 +124,6 @@ def encode_payload(value: int, fmt: PayloadFormat = PayloadFormat()) -> str:
         symbols = _symbols(bits, _message_symbols(fmt))
         parity = rs_parity(symbols, fmt.ecc_symbols)
         bits += "".join(_to_bits(s, 4) for s in parity)
-    if "1" not in bits:
-        raise LayerCodeError(f"ID {value} frames to {len(bits)} bits of 0: coding layers all of one thickness, "
-                             "which a print without a tag shows too", "use an ID of 1 or more")
     return bits
 
 

@@ -32,7 +32,6 @@ class Photo:
     chroma_step: int = 1
     _shrunk: tuple | None = None  # (scale, array) of the last shrunk() call
 
-
     @property
     def rgba(self) -> np.ndarray:
         """H×W×4 uint8 (alpha 255 where there is none)."""

@@ -114,7 +114,8 @@ class Colours:
     """The two colour clusters: centres (2×3, darker first) in ``space`` — "rgb", the
     gamma-encoded RGB 0–1, or "chroma", the chromaticity RGB / (R + G + B) — the separation
     of their projections (distance of the means in pooled standard deviations), and the same
-    for their luma alone (``luma_separation``, from ``rgb_centres``, the clusters' mean RGB)."""
+    for their luma alone (``luma_separation``; ``rgb_centres``: the chromaticity clusters'
+    mean RGB, which their luma is placed between)."""
 
     centres: np.ndarray
     separation: float
@@ -205,11 +206,11 @@ def fit_colours(rgb: np.ndarray, mask: np.ndarray, max_samples: int = 20000, chr
         return None
     centres, label, separation = fit
     px, y = px[used], y[used]
-    rgb_centres = np.stack([px[label == 0].mean(0), px[label == 1].mean(0)]) if space == "chroma" else centres
+    rgb_centres = np.stack([px[label == 0].mean(0), px[label == 1].mean(0)]) if space == "chroma" else None
     pooled_y = math.sqrt(0.5 * (np.var(y[label == 0]) + np.var(y[label == 1])))
     luma = abs(float(np.mean(y[label == 1]) - np.mean(y[label == 0]))) / max(pooled_y, 1e-6)
     return Colours(centres=centres.astype(np.float64), separation=separation, luma_separation=luma, space=space,
-                   rgb_centres=rgb_centres.astype(np.float64))
+                   rgb_centres=None if rgb_centres is None else rgb_centres.astype(np.float64))
 
 
 def label_changes(colours: Colours, rgb: np.ndarray, mask: np.ndarray) -> int:

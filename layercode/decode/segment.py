@@ -41,7 +41,8 @@ def estimate_background(rgb: np.ndarray, noise_factor: float = 3.0, lost_share: 
     border's own spread (``noise_factor`` × its 99th percentile + 4, ≥ 8 levels) keeps
     ``lost_share`` times as many pixels, that cut: one of the materials is then close to the
     background's colour (a blue-grey layer on a grey table) and the Otsu cut dropped its
-    layers. Halos and shadows around an object add less (≤ 1.15× on the authors' JPEGs)."""
+    layers. Halos and shadows around an object add less (≤ 1.15× on every 15th of the
+    authors' JPEGs)."""
     border = np.concatenate([rgb[0], rgb[-1], rgb[:, 0], rgb[:, -1]]).astype(np.int16)
     colour = np.median(border, axis=0)
     dist = _distance(rgb, colour)
