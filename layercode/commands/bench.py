@@ -8,6 +8,7 @@ import time
 BENCHMARKS = (
     ("decoding the paper authors' images", "layercode.bench_decode", []),
     ("decoding renders of real meshes", "layercode.bench_meshes", []),
+    ("false accepts on striped meshes without our tag", "layercode.bench_untagged", []),
     ("G-code throughput", "layercode.bench_gcode", []),
     ("Ember job builder", "layercode.bench_ember", []),
 )

@@ -2,7 +2,8 @@
 
 ``both`` asks the profile reader (:mod:`layercode.decode.scan`) first — on the authors' JPEGs
 it reads about four times as many images as the graph decoder — and the graph decoder
-(:func:`layercode.decode.decode_image`) only where the profile reader abstains. Where both
+(:func:`layercode.decode.decode_image`) only where the profile reader abstains, unless its
+profiles show no tag at all (no bit ratio beside the ratio 1 of equal layers). Where both
 abstain but the graph decoder read the profile reader's vote too — as its own vote, or
 exactly on two independent start crossings — and the profile reader's weakest bit is not at
 the thin/thick threshold, the two independent readings are taken together as the answer.
@@ -56,7 +57,7 @@ def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeRes
         seconds = scan_stages.get("seconds", 0.0)
         if scanned is not None:
             return _from_scan(scanned, scan_stages, seconds, keep)
-        if reader == "scan":
+        if reader == "scan" or scan_stages.get("untagged"):
             return DecodeResult(False, reason=scan_stages.get("reason", "no tag found"), seconds=seconds,
                                 stages={"scan": scan_stages, "reader": "scan"})
     voted = scan_stages.get("voted")

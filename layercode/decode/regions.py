@@ -18,13 +18,12 @@ from layercode.decode.segment import BLACK, WHITE
 
 @dataclass
 class Regions:
-    """``ids`` (int32 H×W, 0 = none), and per region id (index 0 unused): ``colour`` (1/2),
-    ``area`` (px) and ``centroid`` ((x, y) px)."""
+    """``ids`` (int32 H×W, 0 = none), and per region id (index 0 unused): ``colour`` (1/2)
+    and ``area`` (px)."""
 
     ids: np.ndarray
     colour: np.ndarray
     area: np.ndarray
-    centroid: np.ndarray
 
     @property
     def count(self) -> int:
@@ -35,11 +34,11 @@ def label_regions(labels: np.ndarray, min_area: int = 4) -> Regions:
     """Flood-fill (4-connected) the black and the white pixels into regions of at least
     ``min_area`` px; smaller specks become id 0."""
     ids = None
-    colour, area, centroid = [np.zeros(1, np.int8)], [np.zeros(1, np.int64)], [np.zeros((1, 2))]
+    colour, area = [np.zeros(1, np.int8)], [np.zeros(1, np.int64)]
     next_id = 1
     for value in (BLACK, WHITE):
-        n, comp, stats, cents = cv2.connectedComponentsWithStats((labels == value).view(np.uint8), connectivity=4)
-        sizes = stats[:, cv2.CC_STAT_AREA]
+        n, comp = cv2.connectedComponents((labels == value).view(np.uint8), connectivity=4)
+        sizes = np.bincount(comp.ravel(), minlength=n)  # (faster than the component statistics)
         keep = sizes >= min_area
         keep[0] = False
         new = np.zeros(n, np.int32)
@@ -51,8 +50,7 @@ def label_regions(labels: np.ndarray, min_area: int = 4) -> Regions:
         next_id += int(keep.sum())
         colour.append(np.full(int(keep.sum()), value, np.int8))
         area.append(sizes[keep].astype(np.int64))
-        centroid.append(cents[keep].astype(np.float64))
-    return Regions(ids, np.concatenate(colour), np.concatenate(area), np.concatenate(centroid))
+    return Regions(ids, np.concatenate(colour), np.concatenate(area))
 
 
 def _differ(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

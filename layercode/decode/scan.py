@@ -106,6 +106,9 @@ class ScanResult:
     format: dict = field(default_factory=dict)  # the payload format read (PayloadFormat.to_dict())
 
 
+UNTAGGED_REASON = "no two thickness ratios (0 and log M) in the profiles"
+"""The profiles' neighbour ratios show one mode: no tag (``stages["untagged"]``; the graph
+decoder read none of the 12 such photos of tags, the authors' and ours, and misread one)."""
 LUMA = np.array([0.299, 0.587, 0.114])  # Rec. 601 weights: the Y that JPEG keeps at full resolution
 
 
@@ -539,7 +542,8 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
             return refuse("no stripes crossed by the profiles")
         log_m = fit_log_m(ratios, log_n)
         if log_m is None:
-            return refuse("no two thickness ratios (0 and log M) in the profiles")
+            stages["untagged"] = True  # (every layer one thickness, or no two: no tag to ask anyone for)
+            return refuse(UNTAGGED_REASON)
     else:
         codec.check_parameters(M, N)
         log_m = math.log(M)
