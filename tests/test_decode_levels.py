@@ -71,3 +71,53 @@ def test_rows_equal_one_by_one_bit_for_bit():
                 assert np.array_equal(ck, c[k], equal_nan=True)
     z, margin, c = two_levels(np.zeros((0, 5)))
     assert z.shape == (0, 5) and c.shape == (0,)
+
+
+def _two_levels_reference(y: np.ndarray, order: int = 1, iterations: int = 8):
+    """The first two_levels (K×n rows of one length, every row refitted every time, the
+    normal equations summed from the whole design matrix): the faster one must equal it."""
+    y = np.atleast_2d(np.asarray(y, np.float64))
+    k, n = y.shape
+    t = np.linspace(-1.0, 1.0, n)
+    basis = np.stack([t ** p for p in range(order + 1)], 1)
+    z = (y > np.median(y, axis=1, keepdims=True)).astype(np.float64)
+    ridge = 1e-9 * np.eye(order + 2)
+    for _ in range(iterations):
+        design = np.concatenate([np.broadcast_to(basis, (k, n, order + 1)), z[..., None]], 2)
+        gram = (design[:, :, :, None] * design[:, :, None, :]).sum(1) + ridge
+        coef = np.linalg.solve(gram, (design * y[..., None]).sum(1)[..., None])[..., 0]
+        c = coef[:, -1]
+        trend = coef[:, 0:1] * basis[:, 0]
+        for p in range(1, order + 1):
+            trend = trend + coef[:, p:p + 1] * basis[:, p]
+        new = (y - trend > c[:, None] / 2).astype(np.float64)
+        if (new == z).all():
+            break
+        z = new
+    both = z.any(1) & ~z.all(1)
+    c = np.where(both & (c > 0.05), c, np.nan)
+    margin = np.abs(y - trend - c[:, None] / 2) / (np.abs(c[:, None]) / 2)
+    return z.astype(np.int8), margin, c
+
+
+def test_rows_of_many_lengths_at_once_equal_the_reference_bit_for_bit():
+    """Rows of lengths 2–129 in one call (``sizes``), of trend orders 0–2, some with one level,
+    each against the reference alone; long rows alone too (K = 1 must not sum pairwise)."""
+    rng = np.random.default_rng(11)
+    for _ in range(150):
+        order = int(rng.integers(0, 3))
+        sizes = rng.integers(2, 130, size=rng.integers(1, 12))
+        y = rng.normal(0, 5, (len(sizes), sizes.max()))  # (past each row's end: ignored)
+        for r, m in enumerate(sizes):
+            y[r, :m] = (rng.integers(0, 2, m) * rng.uniform(0.1, 1.5) + rng.normal(0, rng.uniform(0.01, 0.5), m)
+                        + np.linspace(0, rng.normal(0, 0.5), m) ** (1 + order))
+            if rng.random() < 0.05:
+                y[r, :m] = y[r, 0]
+        z, margin, c = two_levels(y, order, sizes=sizes)
+        for r, m in enumerate(sizes.tolist()):
+            zr, mr, cr = _two_levels_reference(y[r, :m], order)
+            assert np.array_equal(z[r, :m], zr[0]) and not z[r, m:].any()
+            assert np.array_equal(margin[r, :m], mr[0], equal_nan=True)
+            assert np.array_equal(c[r], cr[0], equal_nan=True)
+            alone = two_levels(y[r, :m], order)
+            assert np.array_equal(alone[1], mr[0], equal_nan=True) and np.array_equal(alone[2], cr[0], equal_nan=True)

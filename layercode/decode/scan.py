@@ -45,7 +45,7 @@ from layercode.payload import PayloadFormat, decode_payload, format_for, total_b
 
 __all__ = ["ScanSettings", "ScanResult", "Colours", "chromaticity", "fit_colours", "label_changes", "object_mask",
            "stripe_width", "stripe_value", "fit_log_m",
-           "two_levels", "standing_out_rows", "standing_out", "marker_pairs_rows", "marker_pairs", "read_levels",
+           "two_levels", "standing_out_rows", "standing_out", "marker_pairs_rows", "marker_pairs", "read_levels", "bits_of_levels",
            "strings_in_runs", "vote", "scan_decode"]
 
 
@@ -439,8 +439,12 @@ def read_levels(logl: np.ndarray, log_m: float, order: int = 1) -> list:
     when the level contrast is not near log M, or when it does not start (in one of the two
     directions) with two thin layers and the guard bits 0 … 1.
     """
-    z, margin, contrast = two_levels(logl, order)
-    k, n = np.shape(logl)
+    return bits_of_levels(*two_levels(logl, order), log_m)
+
+
+def bits_of_levels(z: np.ndarray, margin: np.ndarray, contrast: np.ndarray, log_m: float) -> list:
+    """:func:`read_levels` from the levels of its strings (:func:`two_levels` of K×n)."""
+    k, n = np.shape(z)
     if n < 4:  # fewer than 3 pair bits: no guard bits around a data bit
         return [None] * k
     change = z[:, 1:] != z[:, :-1]  # the pair bits
@@ -565,14 +569,19 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
 
     read = {}  # (first layer's run index, layers) → read_levels of that string: collect re-reads strings
 
-    def read_strings(starts: np.ndarray, n: int) -> list:
-        """:func:`read_levels` of the strings of ``n`` layers from the run indices ``starts``
-        (rows of one batch come out as alone, so strings read before are not read again)."""
-        new = [s for s in starts.tolist() if (s, n) not in read]
-        if new:
-            block = logs[np.array(new)[:, None] + np.arange(n)]
-            read.update(zip([(s, n) for s in new], read_levels(block, log_m, settings.trend_order)))
-        return [read[s, n] for s in starts.tolist()]
+    def read_strings(wanted: list) -> None:
+        """:func:`read_levels` of the strings (first layer's run index, layers) in ``wanted``
+        not read before, into ``read``: all lengths in one level fit (each row as alone)."""
+        new = list(dict.fromkeys(key for key in wanted if key not in read))
+        if not new:
+            return
+        first, size = np.array(new).T
+        at = np.minimum(first[:, None] + np.arange(size.max()), len(logs) - 1)  # (past a row's end: ignored)
+        z, margin, contrast = two_levels(logs[at], settings.trend_order, sizes=size)
+        for n in np.unique(size).tolist():
+            rows = np.flatnonzero(size == n)
+            got = bits_of_levels(z[rows, :n], margin[rows, :n], contrast[rows], log_m)
+            read.update(zip([new[r] for r in rows.tolist()], got))
 
     def collect(data_bits):
         """Strings of the framed length ``data_bits`` (None: between consecutive markers),
@@ -581,11 +590,13 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
         rows, first_run, last_run = marker_pairs_rows(above, runs.offsets, log_m, log_n, data_bits, settings.loose)
         layers = last_run - first_run - 1
         found, seen_at = np.unique(layers, return_index=True)
-        for n in found[np.argsort(seen_at)].tolist():  # the lengths in the order first met, as one batch each
-            if data_bits is not None and n - 3 != data_bits:
-                continue
-            pick = np.nonzero(layers == n)[0]
-            got = read_strings(runs.offsets[rows[pick]] + first_run[pick] + 1, n)
+        lengths = [n for n in found[np.argsort(seen_at)].tolist()  # (the lengths in the order first met)
+                   if data_bits is None or n - 3 == data_bits]
+        picks = [np.nonzero(layers == n)[0] for n in lengths]
+        starts = [(runs.offsets[rows[pick]] + first_run[pick] + 1).tolist() for pick in picks]
+        read_strings([(s, n) for n, firsts in zip(lengths, starts) for s in firsts])
+        for n, pick, firsts in zip(lengths, picks, starts):
+            got = [read[s, n] for s in firsts]
             kept = [q for q, g in enumerate(got) if g is not None]
             if not kept:
                 continue

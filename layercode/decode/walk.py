@@ -520,6 +520,7 @@ def strings_in_walks(graph: Graph, walks: list[tuple[int, ...]], rule: "StepRule
     for c, (r, i, j) in enumerate(cand):
         if j - i - 2 >= 2:  # at least two ratios between the non-marker layers
             by_length[j - i].append(c)
+    fits = []  # (length, group, its steps, the rows with every layer measured, their layers)
     for length, group in by_length.items():
         base = np.array([starts[cand[c][0]] + cand[c][1] for c in group])
         steps = s[base[:, None] + 2 + np.arange(length - 2)]  # ratios between layers i+1 … j-1
@@ -533,7 +534,17 @@ def strings_in_walks(graph: Graph, walks: list[tuple[int, ...]], rule: "StepRule
         layers = thick[base[:, None] + 1 + np.arange(length - 1)]
         ok &= np.isfinite(layers).all(1)
         at = np.nonzero(ok)[0]
-        z, margin, contrast = two_levels(layers[at], 1)
+        fits.append((length, group, steps, at, layers[at]))
+    if fits:  # the level fits of every length at once (each row as alone)
+        widest = max(length for length, *_ in fits) - 1
+        rows_of = np.concatenate([np.full(len(at), length - 1) for length, _, _, at, _ in fits])
+        padded = np.concatenate([np.pad(layers, ((0, 0), (0, widest - layers.shape[1]))) for *_, layers in fits])
+        levels = two_levels(padded, 1, sizes=rows_of)
+        done = 0
+    for length, group, steps, at, layers in fits:
+        z, margin, contrast = (part[done: done + len(at)] for part in levels)
+        done += len(at)
+        z, margin = z[:, :length - 1], margin[:, :length - 1]
         # the bits' margins are handed on as ratios of the same margin: |v| = (1 ± m)·log M/2
         change = z[:, 1:] != z[:, :-1]
         m = np.minimum(np.minimum(margin[:, :-1], margin[:, 1:]), 1.0)
