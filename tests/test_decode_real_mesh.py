@@ -62,10 +62,38 @@ def test_a_material_close_to_the_background_keeps_its_layers():
                                (84.00099012511001, -32.41760934921384)).rgba)
     assert photo.alpha is None and photo.chroma_step == 2
     rgb = rgb_part(photo.shrunk(0.25))
-    near, otsu = segment.estimate_background(rgb), segment.estimate_background(rgb, lost_share=np.inf)
+    near = segment.estimate_background(rgb, flood_share=np.inf)  # (the cut alone, without the flood)
+    otsu = segment.estimate_background(rgb, lost_share=np.inf, flood_share=np.inf)
     assert near.threshold < otsu.threshold
     kept = [segment.foreground_mask(rgb, None, 1, b).sum() for b in (near, otsu)]
     assert kept[0] > 1.5 * kept[1]
     result = read_tag(photo)
     assert result.found, result.reason
     assert result.id == 10000026 and result.check == "ok"
+
+
+def test_the_background_flooded_from_the_border_keeps_a_face_close_to_its_colour():
+    """A spool-holder base as a JPEG photo on a grey table: its blue-grey layers lie 9–16
+    levels from the table, and the cut (17.5 levels here) dropped a quarter of the object. The
+    table flooded from the image border within its own noise does not reach them: the mask
+    keeps 1.5× the pixels of the cut, matches the render's alpha and the photo reads."""
+    from dataclasses import replace
+
+    from layercode.bench_meshes import jpeg_photo
+    from layercode.decode import segment
+    from layercode.decode.io import resize_by, rgb_part
+    from layercode.decode.readers import read_tag
+
+    render = _render("VoronDesign__Voron-Trident__STLs__spool_holder__spool_holder_base.ply.gz", 10000005,
+                     (42.40520570821261, -45.35626189892528))
+    photo = jpeg_photo(render.rgba)
+    rgb = rgb_part(photo.shrunk(0.25))
+    flooded = segment.estimate_background(rgb, scale=0.25)
+    assert flooded.flood
+    true = resize_by(render.rgba[..., 3], 0.25) > 127
+    masks = [segment.foreground_mask(rgb, None, 0, b, 0.25) for b in (flooded, replace(flooded, flood=False))]
+    iou = [(m & true).sum() / (m | true).sum() for m in masks]
+    assert iou[0] > 0.97 and iou[1] < 0.8  # (0.99 and 0.76 measured)
+    result = read_tag(photo)
+    assert result.found, result.reason
+    assert result.id == 10000005 and result.check == "ok"

@@ -106,7 +106,7 @@ class ScanResult:
     format: dict = field(default_factory=dict)  # the payload format read (PayloadFormat.to_dict())
 
 
-UNTAGGED_REASON = "no two thickness ratios (0 and log M) in the profiles"
+UNTAGGED_REASON = "the layers show no bit ratio (equal layers, or no two thicknesses): no tag in view"
 """The profiles' neighbour ratios show one mode: no tag (``stages["untagged"]``; the graph
 decoder read none of the 12 such photos of tags, the authors' and ours, and misread one)."""
 LUMA = np.array([0.299, 0.587, 0.114])  # Rec. 601 weights: the Y that JPEG keeps at full resolution
@@ -242,12 +242,12 @@ def stripe_width(labels: np.ndarray) -> float:
     return float(np.median(runs)) if len(runs) >= 20 else float("nan")
 
 
-def object_mask(rgb: np.ndarray, alpha, grey: bool, background=None):
+def object_mask(rgb: np.ndarray, alpha, grey: bool, background=None, scale: float = 1.0):
     """(mask, background): the object's pixels (alpha, else away from the border colour)
-    without highlights and shadows."""
+    without highlights and shadows; ``rgb`` is the photo resized by ``scale``."""
     if alpha is None and background is None:
-        background = segment.estimate_background(rgb)
-    mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background)
+        background = segment.estimate_background(rgb, scale=scale)
+    mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background, scale=scale)
     light = segment.lightness(rgb)
     return segment.reject_highlights_shadows(light, mask, rgb=None if grey else rgb), background
 
@@ -267,7 +267,7 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     small = photo.shrunk(probe)
     alpha = None if photo.alpha is None else small[..., 3].astype(np.float32) / 255
     rgb = rgb_part(small)
-    mask, background = object_mask(rgb, alpha, photo.grey)
+    mask, background = object_mask(rgb, alpha, photo.grey, scale=probe)
     # a subsampled JPEG's colour is as fine as its first look once a look pixel spans a colour sample
     colours = fit_colours(rgb, mask, chroma=probe * photo.chroma_step <= 1 and not photo.grey)
     if colours is None:
@@ -291,7 +291,7 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     crop = resize_by(image[y0:y1, x0:x1], scale, "linear")
     alpha = None if photo.alpha is None else crop[..., 3].astype(np.float32) / 255
     rgb = rgb_part(crop)
-    mask, _ = object_mask(rgb, alpha, photo.grey, background)
+    mask, _ = object_mask(rgb, alpha, photo.grey, background, scale)
     # A subsampled JPEG keeps colour only every chroma_step px; on stripes a few chroma samples
     # wide the edges are in its luma alone (when the two colours differ in luma)
     luma = (photo.chroma_step > 1 and width_full < settings.luma_widths * photo.chroma_step

@@ -28,21 +28,30 @@ def lightness(rgb: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Background:
-    """The background of a photo without alpha: its colour (RGB) and the colour distance
-    (max over channels, grey levels) above which a pixel is the object."""
+    """The background of a photo without alpha: its colour (RGB), the colour distance (max
+    over channels, grey levels) above which a pixel is the object, and ``flood``: the object
+    is also every pixel that the background does not reach (:func:`background_region`)."""
 
     colour: tuple[float, float, float]
     threshold: float
+    flood: bool = False
 
 
-def estimate_background(rgb: np.ndarray, noise_factor: float = 3.0, lost_share: float = 1.25) -> Background:
+HALO_PX = 16
+"""How far JPEG ringing reaches from an edge (file px): one 16 × 16 block of 4:2:0 colour."""
+
+
+def estimate_background(rgb: np.ndarray, noise_factor: float = 3.0, lost_share: float = 1.25,
+                        flood_share: float = 1.2, scale: float = 1.0) -> Background:
     """The median colour of the image border, and the distance to it above which a pixel is
     the object: half an Otsu threshold (≥ 12 levels) — or, where a cut just above the
     border's own spread (``noise_factor`` × its 99th percentile + 4, ≥ 8 levels) keeps
     ``lost_share`` times as many pixels, that cut: one of the materials is then close to the
     background's colour (a blue-grey layer on a grey table) and the Otsu cut dropped its
     layers. Halos and shadows around an object add less (≤ 1.15× on every 15th of the
-    authors' JPEGs)."""
+    authors' JPEGs). Where the pixels the background does not reach (``flood``) are
+    ``flood_share`` times those of the cut, they are the object too (``rgb`` is the photo
+    resized by ``scale``)."""
     border = np.concatenate([rgb[0], rgb[-1], rgb[:, 0], rgb[:, -1]]).astype(np.int16)
     colour = np.median(border, axis=0)
     dist = _distance(rgb, colour)
@@ -51,8 +60,13 @@ def estimate_background(rgb: np.ndarray, noise_factor: float = 3.0, lost_share: 
     spread = float(np.percentile(np.abs(border - np.round(colour).astype(np.int16)).max(1), 99))
     tight = max(8.0, noise_factor * spread + 4)
     if tight < loose and np.count_nonzero(dist > tight) >= lost_share * np.count_nonzero(dist > loose):
-        return Background(tuple(float(c) for c in colour), tight)
-    return Background(tuple(float(c) for c in colour), loose)
+        loose = tight
+    cut = Background(tuple(float(c) for c in colour), loose)
+    inner = ~background_region(dist)
+    if np.count_nonzero(_object_pixels(dist, loose, inner, scale)) >= \
+            flood_share * np.count_nonzero(_object_pixels(dist, loose, None, scale)):
+        return Background(cut.colour, loose, flood=True)
+    return cut
 
 
 def _distance(rgb: np.ndarray, colour) -> np.ndarray:
@@ -61,20 +75,53 @@ def _distance(rgb: np.ndarray, colour) -> np.ndarray:
     return cv2.max(cv2.max(diff[..., 0], diff[..., 1]), diff[..., 2])
 
 
+def background_region(dist: np.ndarray, hole_px: int = 5) -> np.ndarray:
+    """The background (bool H×W) from each pixel's colour ``dist``ance to the background
+    colour (uint8): the pixels within the border's own noise (3 × the border's median
+    distance + 2, ≥ 3 levels) 4-connected to the image border, and enclosed ones that fill a
+    ``hole_px`` square (the table seen through a hole; a layer of a material close to the
+    table's colour is narrower or speckled by noise). A material close to the background's
+    colour but above its noise stays out of it, whole faces too."""
+    border = np.concatenate([dist[0], dist[-1], dist[:, 0], dist[:, -1]])
+    close = (dist <= max(3.0, 3 * float(np.median(border)) + 2)).astype(np.uint8)
+    count, comp = cv2.connectedComponents(close, connectivity=4)
+    touching = np.zeros(count, bool)
+    touching[np.concatenate([comp[0], comp[-1], comp[:, 0], comp[:, -1]])] = True
+    touching[0] = False  # (label 0: the pixels not close)
+    opened = cv2.morphologyEx(close, cv2.MORPH_OPEN, np.ones((hole_px, hole_px), np.uint8))
+    return touching[comp] | (opened > 0)
+
+
+def _object_pixels(dist: np.ndarray, threshold: float, inner: np.ndarray | None, scale: float,
+                   erode_px: int = 1) -> np.ndarray:
+    """``dist`` > ``threshold``, with ``inner`` (bool, or None) farther than :data:`HALO_PX`
+    × ``scale`` from its outline, opened 3×3 and eroded by ``erode_px``."""
+    mask = dist > threshold
+    if inner is not None:
+        halo = 2 * int(round(HALO_PX * scale)) + 1
+        mask |= cv2.erode(inner.astype(np.uint8), np.ones((halo, halo), np.uint8)) > 0
+    mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    if erode_px > 0:
+        mask = cv2.erode(mask, np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8))
+    return mask > 0
+
+
 def foreground_mask(rgb: np.ndarray, alpha: np.ndarray | None = None, erode_px: int = 1,
-                    background: Background | None = None) -> np.ndarray:
+                    background: Background | None = None, scale: float = 1.0) -> np.ndarray:
     """Pixels of the object (bool H×W).
 
     With ``alpha``: alpha > 0.5. Without: pixels farther than the threshold from the
-    background colour (``background``, estimated from the image border when None).
-    ``erode_px`` trims the silhouette, where colours mix with the background.
+    background colour (``background``, estimated from the image border when None); with
+    ``background.flood`` also those the background does not reach, but not within
+    :data:`HALO_PX` × ``scale`` (``rgb`` is the photo resized by ``scale``) of their outline,
+    where JPEG rings. ``erode_px`` trims the silhouette, where colours mix with the background.
     """
-    if alpha is not None:
-        mask = alpha > 0.5
-    else:
-        background = background or estimate_background(rgb)
-        mask = _distance(rgb, background.colour) > background.threshold
-        mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0
+    if alpha is None:
+        background = background or estimate_background(rgb, scale=scale)
+        dist = _distance(rgb, background.colour)
+        inner = ~background_region(dist) if background.flood else None
+        return _object_pixels(dist, background.threshold, inner, scale, erode_px)
+    mask = alpha > 0.5
     if erode_px > 0 and mask.any():
         kernel = np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8)
         mask = cv2.erode(mask.astype(np.uint8), kernel) > 0
