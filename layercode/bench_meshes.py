@@ -3,9 +3,10 @@
 
 Each mesh is printed along its longest axis with 3 copies of a 24-bit ID + CRC-8 (as the
 paper's virtual evaluation does), rendered from views sampled on the sphere without the poles,
-and decoded three times: without a length hint, with the plan's format (`layercode decode
---plan`), and as a photo — composited on a grey background with sensor noise, saved as a JPEG
-(quality 90, 4:2:0 chroma, as phones save) and read back from the file without a hint.
+and decoded four times: without a length hint, with the plan's format (`layercode decode
+--plan`), and as a photo — composited on a grey table with sensor noise, saved as a JPEG
+(quality 90, 4:2:0 chroma, as phones save) and read back from the file without a hint — on an
+evenly lit table and on one lit unevenly (:func:`uneven_table`).
 Prints images read, misread (a confident wrong answer), refused, and times.
 """
 
@@ -18,6 +19,8 @@ import math
 import random
 import sys
 from pathlib import Path
+
+import numpy as np
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
 
@@ -54,6 +57,7 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
 
     tally, planned = Tally(f"meshes {size}², no hint"), Tally(f"meshes {size}², with plan")
     photos = Tally(f"meshes {size}², JPEG photo")
+    uneven = Tally(f"meshes {size}², uneven table")
     skipped = 0
     rng = random.Random(seed)
     fmt = PayloadFormat(bits=24, check="crc8")
@@ -68,42 +72,54 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
             skipped += 1
             continue
         for view in views(per_mesh, rng):
-            read_view(tally, mesh, plan, code, view, size, reader, path.name if verbose else None, planned, photos)
-    return tally, planned, photos, skipped
+            read_view(tally, mesh, plan, code, view, size, reader, path.name if verbose else None, planned, photos,
+                      uneven)
+    return tally, planned, photos, uneven, skipped
 
 
 def read_view(tally, mesh, plan, code: int, view, size: int, reader: str, label: str | None = None,
-              planned=None, photos=None) -> None:
+              planned=None, photos=None, uneven=None) -> None:
     """Render ``mesh`` tagged by ``plan`` from ``view`` (azimuth, elevation °) at ``size``²,
     read it with ``reader`` without a length hint and add the outcome to ``tally`` (given
-    ``planned``, read it with the plan's format and add that outcome there; given ``photos``,
-    read it as a JPEG photo, :func:`jpeg_photo`, and add that there); ``label``: print the
-    outcomes so."""
+    ``planned``, read it with the plan's format and add that outcome there; given ``photos``
+    and ``uneven``, read it as a JPEG photo, :func:`jpeg_photo`, on an even grey table and on
+    :func:`uneven_table`, and add those there); ``label``: print the outcomes so."""
     from layercode.decode import photo_from_array
     from layercode.decode.readers import read_tag
     from layercode.render import render_plan
 
     rgba = render_plan(mesh, plan, view=view, size=size)
     photo = photo_from_array(rgba)
+    tables = {"JPEG photo": (128, 128, 136), "uneven table": uneven_table(rgba.shape[:2])}
     for into, options, how in ((tally, {}, "no hint"), (planned, plan.decode_options(), "with the plan"),
-                               (photos, {}, "JPEG photo")):
+                               (photos, {}, "JPEG photo"), (uneven, {}, "uneven table")):
         if into is None:
             continue
-        result = read_tag(jpeg_photo(rgba) if how == "JPEG photo" else photo, reader, **options)
+        result = read_tag(jpeg_photo(rgba, tables[how]) if how in tables else photo, reader, **options)
         into.add(result.found, result.id == code, result.seconds)
         if label is not None:
             print(f"  {label} view {view[0]:.0f},{view[1]:.0f} ({how}): "
                   f"{'refused: ' + result.reason if not result.found else result.id}", file=sys.stderr)
 
 
+def uneven_table(shape: tuple[int, int], low: float = 100.0, high: float = 160.0, vignette: float = 0.25):
+    """A grey table lit unevenly (float32 H×W×3 sRGB): a left-to-right ramp from ``low`` to
+    ``high`` levels, darkened towards the corners by up to about ``vignette`` (a phone's
+    vignette), slightly blue."""
+    h, w = shape
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    level = (low + (high - low) * xx / w) * (1 - vignette * (np.hypot(xx - w / 2, yy - h / 2) / (0.7 * w)) ** 2)
+    return np.stack([level, level, level * np.float32(1.05)], -1)
+
+
 def jpeg_photo(rgba, background=(128, 128, 136), noise: float = 2.0, quality: int = 90):
-    """The render ``rgba`` (H×W×4 uint8) as a photo: composited on ``background`` (sRGB) with
-    Gaussian sensor noise (8-bit levels), saved as a JPEG with 4:2:0 chroma and read back by
-    ``read_photo`` (no alpha; the decoder finds the object against the background)."""
+    """The render ``rgba`` (H×W×4 uint8) as a photo: composited on ``background`` (an sRGB
+    colour, or a table image H×W×3, e.g. :func:`uneven_table`) with Gaussian sensor noise
+    (8-bit levels), saved as a JPEG with 4:2:0 chroma and read back by ``read_photo`` (no
+    alpha; the decoder finds the object against the background)."""
     import os
     import tempfile
 
-    import numpy as np
     from PIL import Image
 
     from layercode.decode import read_photo
@@ -154,10 +170,12 @@ def main(argv=None) -> int:
     if not DATA.is_dir():
         print(f"meshes: skipped, shared data absent ({DATA})")
         return 0
-    tally, planned, photos, skipped = run(args.limit, args.views, args.size, verbose=args.verbose, reader=args.reader)
+    tally, planned, photos, uneven, skipped = run(args.limit, args.views, args.size, verbose=args.verbose,
+                                                  reader=args.reader)
     print(tally.line() + (f" ({skipped} meshes too small for the tag)" if skipped else ""))
     print(planned.line())
     print(photos.line())
+    print(uneven.line())
     return 0
 
 

@@ -125,3 +125,25 @@ def test_a_box_whose_lit_top_outshines_its_colours_is_read(view):
     result = scan_decode(photo, stages=stages)
     assert result is not None, stages.get("reason")
     assert stages["value"] == "chroma" and result.id == 10000011 and result.check == "ok"
+
+
+@pytest.mark.parametrize("shape,view", [("vase", (30.0, 15.0)), ("bracket", (150.0, 10.0))])
+def test_photo_on_an_unevenly_lit_table(shape, view):
+    """A JPEG photo on a table lit from one side (a ramp of 60 levels and a vignette): one
+    border colour does not hold across it, so the table's colour is fitted as a quadratic
+    over the border (its spread drops from tens of levels to the noise); on an evenly lit
+    table the border colour is kept."""
+    render = pytest.importorskip("layercode.render")
+    from layercode.bench_meshes import jpeg_photo, uneven_table
+    from layercode.decode import segment
+    from layercode.decode.io import rgb_part
+    from layercode.decode.readers import read_tag
+
+    mesh, plan = _plan_and_mesh(shape)
+    rgba = render.render_plan(mesh, plan, view=view, size=768)
+    even, uneven = jpeg_photo(rgba), jpeg_photo(rgba, uneven_table(rgba.shape[:2]))
+    assert segment.estimate_background(rgb_part(even.rgb)).ramp is None
+    assert segment.estimate_background(rgb_part(uneven.rgb)).ramp is not None
+    result = read_tag(uneven)
+    assert result.found, result.reason
+    assert result.id == 7654321 and result.check == "ok"

@@ -100,7 +100,8 @@ def _labels_at(photo: Photo, scale: float, model, background, width_px: float | 
     alpha = None if photo.alpha is None else image[..., 3].astype(np.float32) * np.float32(1 / 255)
     if alpha is None and background is None:
         background = segment.estimate_background(rgb, scale=scale)
-    mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background, scale=scale)
+    mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background, scale=scale,
+                                   origin=(0, 0) if box is None else box[:2])
     light = segment.lightness(rgb)
     mask = segment.reject_highlights_shadows(light, mask, rgb=None if photo.grey else rgb)
     feats = segment.colour_features(rgb, light, photo.grey, 4 * (width_px or 8.0), mask, linear=linear)

@@ -242,12 +242,13 @@ def stripe_width(labels: np.ndarray) -> float:
     return float(np.median(runs)) if len(runs) >= 20 else float("nan")
 
 
-def object_mask(rgb: np.ndarray, alpha, grey: bool, background=None, scale: float = 1.0):
+def object_mask(rgb: np.ndarray, alpha, grey: bool, background=None, scale: float = 1.0, origin=(0, 0)):
     """(mask, background): the object's pixels (alpha, else away from the border colour)
-    without highlights and shadows; ``rgb`` is the photo resized by ``scale``."""
+    without highlights and shadows; ``rgb`` is the photo resized by ``scale`` from ``origin``
+    (photo px)."""
     if alpha is None and background is None:
         background = segment.estimate_background(rgb, scale=scale)
-    mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background, scale=scale)
+    mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background, scale=scale, origin=origin)
     light = segment.lightness(rgb)
     return segment.reject_highlights_shadows(light, mask, rgb=None if grey else rgb), background
 
@@ -291,7 +292,7 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     crop = resize_by(image[y0:y1, x0:x1], scale, "linear")
     alpha = None if photo.alpha is None else crop[..., 3].astype(np.float32) / 255
     rgb = rgb_part(crop)
-    mask, _ = object_mask(rgb, alpha, photo.grey, background, scale)
+    mask, _ = object_mask(rgb, alpha, photo.grey, background, scale, (x0, y0))
     # A subsampled JPEG keeps colour only every chroma_step px; on stripes a few chroma samples
     # wide the edges are in its luma alone (when the two colours differ in luma)
     luma = (photo.chroma_step > 1 and width_full < settings.luma_widths * photo.chroma_step

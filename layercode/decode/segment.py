@@ -29,16 +29,70 @@ def lightness(rgb: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class Background:
     """The background of a photo without alpha: its colour (RGB), the colour distance (max
-    over channels, grey levels) above which a pixel is the object, and ``flood``: the object
-    is also every pixel that the background does not reach (:func:`background_region`)."""
+    over channels, grey levels) above which a pixel is the object, ``flood``: the object
+    is also every pixel that the background does not reach (:func:`background_region`), and
+    ``ramp``: where the table is lit unevenly, its colour per channel as a quadratic in the
+    photo's pixel coordinates (:func:`fit_ramp`; None: one colour everywhere)."""
 
     colour: tuple[float, float, float]
     threshold: float
     flood: bool = False
+    ramp: tuple | None = None
 
 
 HALO_PX = 16
 """How far JPEG ringing reaches from an edge (file px): one 16 × 16 block of 4:2:0 colour."""
+RAMP_SPREAD = 10.0
+"""A border spread (levels, 99th percentile) above which an unevenly lit table is fitted..."""
+RAMP_GAIN = 2.0
+"""...where the fit leaves at most 1/``RAMP_GAIN`` of that spread."""
+
+
+def _border(image: np.ndarray) -> np.ndarray:
+    """The pixels of the image border (top, bottom, left and right rows), in that order."""
+    return np.concatenate([image[0], image[-1], image[:, 0], image[:, -1]])
+
+
+def _coordinates(count: int, scale: float, origin: float = 0.0) -> np.ndarray:
+    """The centres of ``count`` pixels along one axis in photo px / 1000 (``scale``: this
+    image's px per photo px; ``origin``: its first pixel's edge in photo px)."""
+    return (origin + (np.arange(count) + 0.5) / scale - 0.5) / 1000.0
+
+
+def _border_terms(shape: tuple[int, int], scale: float) -> np.ndarray:
+    """The ramp's terms (1, x, y, x², y², x·y) at the border pixels, in :func:`_border`'s order."""
+    h, w = shape
+    x, y = _coordinates(w, scale), _coordinates(h, scale)
+    xs = np.concatenate([x, x, np.full(h, x[0]), np.full(h, x[-1])])
+    ys = np.concatenate([np.full(w, y[0]), np.full(w, y[-1]), y, y])
+    return np.stack([np.ones_like(xs), xs, ys, xs * xs, ys * ys, xs * ys], 1)
+
+
+def fit_ramp(rgb: np.ndarray, scale: float = 1.0, keep: float = 0.8) -> np.ndarray:
+    """Coefficients (6×3) of the table's colour per channel as a + b·x + c·y + d·x² + e·y² +
+    f·x·y over the image border (x, y in photo px / 1000): least squares, then again on the
+    ``keep`` share of border pixels it fits best (an object or shadow touching the border)."""
+    terms, values = _border_terms(rgb.shape[:2], scale), _border(rgb).astype(np.float64)
+    coef = np.linalg.lstsq(terms, values, rcond=None)[0]
+    residual = np.abs(terms @ coef - values).max(1)
+    best = residual <= np.quantile(residual, keep)
+    return np.linalg.lstsq(terms[best], values[best], rcond=None)[0]
+
+
+def background_colour(background: Background, shape: tuple[int, int], scale: float = 1.0,
+                      origin: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """The table's colour at each pixel of an image of ``shape`` that is the photo resized by
+    ``scale`` from ``origin`` (photo px): float32 3×H×W (a channel per plane), or its one
+    colour (3,)."""
+    if background.ramp is None:
+        return np.asarray(background.colour, np.float32)
+    h, w = shape
+    x, y = _coordinates(w, scale, origin[0]), _coordinates(h, scale, origin[1])
+    a, b, c, d, e, f = np.asarray(background.ramp)[..., None]  # (each 3×1: one per channel)
+    # per channel a rank-3 product: (a + c·y + e·y², b + f·y, d) · (1, x, x²)
+    rows = np.stack([a + c * y + e * y * y, b + f * y, np.broadcast_to(d, (3, h))], 2)  # 3×H×3
+    powers = np.stack([np.ones_like(x), x, x * x]).astype(np.float32)
+    return (rows.reshape(3 * h, 3).astype(np.float32) @ powers).reshape(3, h, w)
 
 
 def estimate_background(rgb: np.ndarray, noise_factor: float = 3.0, lost_share: float = 1.25,
@@ -51,28 +105,43 @@ def estimate_background(rgb: np.ndarray, noise_factor: float = 3.0, lost_share: 
     layers. Halos and shadows around an object add less (≤ 1.15× on every 15th of the
     authors' JPEGs). Where the pixels the background does not reach (``flood``) are
     ``flood_share`` times those of the cut, they are the object too (``rgb`` is the photo
-    resized by ``scale``)."""
-    border = np.concatenate([rgb[0], rgb[-1], rgb[:, 0], rgb[:, -1]]).astype(np.int16)
+    resized by ``scale``). Where the border's spread exceeds :data:`RAMP_SPREAD` levels and
+    a quadratic ramp (:func:`fit_ramp`) leaves ≤ 1/:data:`RAMP_GAIN` of it, the distances
+    are to the ramp (a table lit unevenly, a vignette)."""
+    border = _border(rgb).astype(np.int16)
     colour = np.median(border, axis=0)
-    dist = _distance(rgb, colour)
+    spread = float(np.percentile(np.abs(border - np.round(colour).astype(np.int16)).max(1), 99))
+    ramp = None
+    if spread > RAMP_SPREAD:
+        coef = fit_ramp(rgb, scale)
+        left = float(np.percentile(np.abs(_border_terms(rgb.shape[:2], scale) @ coef - border).max(1), 99))
+        if left * RAMP_GAIN <= spread:
+            ramp, spread = tuple(map(tuple, coef.tolist())), left
+    found = Background(tuple(float(c) for c in colour), 0.0, ramp=ramp)
+    dist = _distance(rgb, background_colour(found, rgb.shape[:2], scale))
     otsu, _ = cv2.threshold(dist, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     loose = max(12.0, 0.5 * float(otsu))
-    spread = float(np.percentile(np.abs(border - np.round(colour).astype(np.int16)).max(1), 99))
     tight = max(8.0, noise_factor * spread + 4)
     if tight < loose and np.count_nonzero(dist > tight) >= lost_share * np.count_nonzero(dist > loose):
         loose = tight
-    cut = Background(tuple(float(c) for c in colour), loose)
     inner = ~background_region(dist)
-    if np.count_nonzero(_object_pixels(dist, loose, inner, scale)) >= \
-            flood_share * np.count_nonzero(_object_pixels(dist, loose, None, scale)):
-        return Background(cut.colour, loose, flood=True)
-    return cut
+    flood = np.count_nonzero(_object_pixels(dist, loose, inner, scale)) >= \
+        flood_share * np.count_nonzero(_object_pixels(dist, loose, None, scale))
+    return Background(found.colour, loose, flood=bool(flood), ramp=ramp)
 
 
-def _distance(rgb: np.ndarray, colour) -> np.ndarray:
-    ref = np.clip(np.asarray(colour, np.float32).round(), 0, 255).astype(np.uint8)
-    diff = cv2.absdiff(rgb, np.broadcast_to(ref, rgb.shape).copy())
-    return cv2.max(cv2.max(diff[..., 0], diff[..., 1]), diff[..., 2])
+def _distance(rgb: np.ndarray, colour: np.ndarray) -> np.ndarray:
+    """The colour distance (max over channels, uint8 H×W) of each pixel to ``colour``: one
+    colour (3,) or one per pixel (3×H×W, :func:`background_colour`)."""
+    if np.ndim(colour) == 1:
+        ref = np.clip(np.asarray(colour, np.float32).round(), 0, 255).astype(np.uint8)
+        diff = cv2.absdiff(rgb, np.broadcast_to(ref, rgb.shape).copy())
+        return cv2.max(cv2.max(diff[..., 0], diff[..., 1]), diff[..., 2])
+    far = None
+    for channel, plane in zip(cv2.split(rgb), colour):
+        gap = cv2.absdiff(channel.astype(np.float32), plane)
+        far = gap if far is None else cv2.max(far, gap)
+    return cv2.convertScaleAbs(far)  # (rounded, saturated at 255)
 
 
 def background_region(dist: np.ndarray, hole_px: int = 5) -> np.ndarray:
@@ -107,18 +176,19 @@ def _object_pixels(dist: np.ndarray, threshold: float, inner: np.ndarray | None,
 
 
 def foreground_mask(rgb: np.ndarray, alpha: np.ndarray | None = None, erode_px: int = 1,
-                    background: Background | None = None, scale: float = 1.0) -> np.ndarray:
+                    background: Background | None = None, scale: float = 1.0,
+                    origin: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
     """Pixels of the object (bool H×W).
 
     With ``alpha``: alpha > 0.5. Without: pixels farther than the threshold from the
     background colour (``background``, estimated from the image border when None); with
     ``background.flood`` also those the background does not reach, but not within
-    :data:`HALO_PX` × ``scale`` (``rgb`` is the photo resized by ``scale``) of their outline,
-    where JPEG rings. ``erode_px`` trims the silhouette, where colours mix with the background.
+    :data:`HALO_PX` × ``scale`` (``rgb`` is the photo resized by ``scale`` from ``origin``,
+    photo px) of their outline, where JPEG rings. ``erode_px`` trims the silhouette, where colours mix with the background.
     """
     if alpha is None:
         background = background or estimate_background(rgb, scale=scale)
-        dist = _distance(rgb, background.colour)
+        dist = _distance(rgb, background_colour(background, rgb.shape[:2], scale, origin))
         inner = ~background_region(dist) if background.flood else None
         return _object_pixels(dist, background.threshold, inner, scale, erode_px)
     mask = alpha > 0.5
