@@ -43,9 +43,9 @@ class Background:
 HALO_PX = 16
 """How far JPEG ringing reaches from an edge (file px): one 16 × 16 block of 4:2:0 colour."""
 RAMP_SPREAD = 10.0
-"""A border spread (levels, 99th percentile) above which an unevenly lit table is fitted..."""
+"""The border's spread (levels, 99th percentile) above which the table's colour is fitted as a ramp."""
 RAMP_GAIN = 2.0
-"""...where the fit leaves at most 1/``RAMP_GAIN`` of that spread."""
+"""The ramp is used where it leaves at most 1/``RAMP_GAIN`` of the border's spread."""
 
 
 def _border(image: np.ndarray) -> np.ndarray:
@@ -151,11 +151,10 @@ def background_region(dist: np.ndarray, hole_px: int = 5) -> np.ndarray:
     ``hole_px`` square (the table seen through a hole; a layer of a material close to the
     table's colour is narrower or speckled by noise). A material close to the background's
     colour but above its noise stays out of it, whole faces too."""
-    border = np.concatenate([dist[0], dist[-1], dist[:, 0], dist[:, -1]])
-    close = (dist <= max(3.0, 3 * float(np.median(border)) + 2)).astype(np.uint8)
+    close = (dist <= max(3.0, 3 * float(np.median(_border(dist))) + 2)).astype(np.uint8)
     count, comp = cv2.connectedComponents(close, connectivity=4)
     touching = np.zeros(count, bool)
-    touching[np.concatenate([comp[0], comp[-1], comp[:, 0], comp[:, -1]])] = True
+    touching[_border(comp)] = True
     touching[0] = False  # (label 0: the pixels not close)
     opened = cv2.morphologyEx(close, cv2.MORPH_OPEN, np.ones((hole_px, hole_px), np.uint8))
     return touching[comp] | (opened > 0)
@@ -181,10 +180,11 @@ def foreground_mask(rgb: np.ndarray, alpha: np.ndarray | None = None, erode_px: 
     """Pixels of the object (bool H×W).
 
     With ``alpha``: alpha > 0.5. Without: pixels farther than the threshold from the
-    background colour (``background``, estimated from the image border when None); with
-    ``background.flood`` also those the background does not reach, but not within
-    :data:`HALO_PX` × ``scale`` (``rgb`` is the photo resized by ``scale`` from ``origin``,
-    photo px) of their outline, where JPEG rings. ``erode_px`` trims the silhouette, where colours mix with the background.
+    background colour (``background``, estimated from the image border when None; ``rgb`` is
+    the photo resized by ``scale`` from ``origin``, photo px); with ``background.flood`` also
+    those the background does not reach, but not within :data:`HALO_PX` × ``scale`` of their
+    outline, where JPEG rings. ``erode_px`` trims the silhouette, where colours mix with the
+    background.
     """
     if alpha is None:
         background = background or estimate_background(rgb, scale=scale)

@@ -537,9 +537,9 @@ def strings_in_walks(graph: Graph, walks: list[tuple[int, ...]], rule: "StepRule
         fits.append((length, group, steps, at, layers[at]))
     if fits:  # the level fits of every length at once (each row as alone)
         widest = max(length for length, *_ in fits) - 1
-        rows_of = np.concatenate([np.full(len(at), length - 1) for length, _, _, at, _ in fits])
+        fit_sizes = np.concatenate([np.full(len(at), length - 1) for length, _, _, at, _ in fits])
         padded = np.concatenate([np.pad(layers, ((0, 0), (0, widest - layers.shape[1]))) for *_, layers in fits])
-        levels = two_levels(padded, 1, sizes=rows_of)
+        levels = two_levels(padded, 1, sizes=fit_sizes)
         done = 0
     for length, group, steps, at, layers in fits:
         z, margin, contrast = (part[done: done + len(at)] for part in levels)
