@@ -90,12 +90,12 @@ def read_view(tally, mesh, plan, code: int, view, size: int, reader: str, label:
 
     rgba = render_plan(mesh, plan, view=view, size=size)
     photo = photo_from_array(rgba)
-    tables = {"JPEG photo": (128, 128, 136), "uneven table": uneven_table(rgba.shape[:2])}
+    tables = {"JPEG photo": lambda: (128, 128, 136), "uneven table": lambda: uneven_table(rgba.shape[:2])}
     for into, options, how in ((tally, {}, "no hint"), (planned, plan.decode_options(), "with the plan"),
                                (photos, {}, "JPEG photo"), (uneven, {}, "uneven table")):
         if into is None:
             continue
-        result = read_tag(jpeg_photo(rgba, tables[how]) if how in tables else photo, reader, **options)
+        result = read_tag(jpeg_photo(rgba, tables[how]()) if how in tables else photo, reader, **options)
         into.add(result.found, result.id == code, result.seconds)
         if label is not None:
             print(f"  {label} view {view[0]:.0f},{view[1]:.0f} ({how}): "

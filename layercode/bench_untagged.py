@@ -27,11 +27,10 @@ import numpy as np
 KINDS = ("foreign tag", "random layers", "even layers")
 
 
-def layer_edges(kind: str, height: float, h: float, rng: random.Random, plan_edges=None) -> np.ndarray:
-    """Layer boundaries (mm from the part's lowest point to its ``height``) of one untagged
-    ``kind`` with baseline thickness ``h`` (mm); ``plan_edges`` are the foreign tag's."""
-    if kind == "foreign tag":
-        return np.asarray(plan_edges, float)
+def layer_edges(kind: str, height: float, h: float, rng: random.Random) -> np.ndarray:
+    """Layer boundaries (mm from the part's lowest point to its ``height``) of ``random
+    layers`` or ``even layers`` with baseline thickness ``h`` (mm); the foreign tag's are its
+    plan's (:func:`layercode.render.plan_bands`)."""
     edges = [0.0]
     while edges[-1] < height:
         edges.append(edges[-1] + (h if kind == "even layers" else rng.uniform(0.6, 4.4) * h))
@@ -51,7 +50,7 @@ def run(limit: int = 40, size: int = 2048, seed: int = 7, verbose: bool = False,
     from layercode.mesh import extent_along, longest_axis
     from layercode.payload import PayloadFormat
     from layercode.plan import make_plan
-    from layercode.render import DEFAULT_COLORS, render_photo
+    from layercode.render import DEFAULT_COLORS, plan_bands, render_photo
 
     tallies = {(kind, how): Tally(f"{kind}, {how}") for kind in KINDS for how in ("render", "JPEG photo")}
     rng = random.Random(seed)
@@ -65,12 +64,14 @@ def run(limit: int = 40, size: int = 2048, seed: int = 7, verbose: bool = False,
                              copies=3, axis=axis)
         except LayerCodeError:
             continue
-        plan_edges = [layer.start for layer in plan.layers] + [plan.layers[-1].end]
         for kind in KINDS:
-            edges = layer_edges(kind, high - low, plan.h_mm, rng, plan_edges)
+            if kind == "foreign tag":
+                edges, bands = plan_bands(plan)
+            else:
+                edges = layer_edges(kind, high - low, plan.h_mm, rng)
+                bands = [colours[i % 2] for i in range(len(edges) - 1)]
             view = views(1, rng)[0]
-            rgba = render_photo(mesh, edges, [colours[i % 2] for i in range(len(edges) - 1)], axis,
-                                view=view, size=size)
+            rgba = render_photo(mesh, edges, bands, axis, view=view, size=size)
             for how, photo in (("render", photo_from_array(rgba)), ("JPEG photo", jpeg_photo(rgba))):
                 result = read_tag(photo, reader)
                 tallies[kind, how].add(result.found, False, result.seconds)

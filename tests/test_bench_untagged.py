@@ -29,12 +29,6 @@ def test_random_layers_stay_within_their_range_and_vary():
     assert thick.std() > 0.8  # uniform on 0.6–4.4: σ ≈ 1.1
 
 
-def test_a_foreign_tag_is_its_plans_layers():
-    plan = make_plan(30.0, 0xDEADBEEF, PayloadFormat(bits=32, check="none"), copies=2)
-    plan_edges = [layer.start for layer in plan.layers] + [plan.layers[-1].end]
-    assert layer_edges("foreign tag", 30.0, plan.h_mm, random.Random(0), plan_edges).tolist() == plan_edges
-
-
 @pytest.mark.parametrize("kind", KINDS)
 def test_untagged_vase_is_refused(kind):
     render = pytest.importorskip("layercode.render")
@@ -44,11 +38,12 @@ def test_untagged_vase_is_refused(kind):
     mesh = shapes.vase()
     height = float(mesh.bounds[1][2] - mesh.bounds[0][2])
     plan = make_plan(height, 0xC0FFEE42, PayloadFormat(bits=32, check="none"), copies=2)
-    plan_edges = [layer.start for layer in plan.layers] + [plan.layers[-1].end]
-    edges = layer_edges(kind, height, plan.h_mm, random.Random(3), plan_edges)
-    colours = [render.DEFAULT_COLORS["black"], render.DEFAULT_COLORS["white"]]
-    rgba = render.render_photo(mesh, edges, [colours[i % 2] for i in range(len(edges) - 1)], view=(30.0, 15.0),
-                               size=768)
+    if kind == "foreign tag":
+        edges, bands = render.plan_bands(plan)
+    else:
+        edges = layer_edges(kind, height, plan.h_mm, random.Random(3))
+        bands = [render.DEFAULT_COLORS[("black", "white")[i % 2]] for i in range(len(edges) - 1)]
+    rgba = render.render_photo(mesh, edges, bands, view=(30.0, 15.0), size=768)
     result = read_tag(photo_from_array(rgba))
     assert not result.found and result.id is None, result
     if kind == "even layers":  # the profiles show no bit ratio: the graph decoder is not asked
