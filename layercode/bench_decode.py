@@ -6,6 +6,11 @@ the median and 95th-percentile decode seconds per image (file reading excluded),
 often the best candidate string was right, reported or not (what reading alone achieves). The truth
 is the file name ``<code>_<view>``: the code in decimal, 24 bits, most significant bit first;
 images are decoded with ``--raw --bits 24`` (``--no-hint`` lets the decoder find the length).
+
+``--noise SIGMA --seeds K`` reads every image K more times with Gaussian noise of SIGMA levels
+added to its RGB (seeds 0 … K−1; σ = 1 cannot be seen): a read that holds on the image but
+not under such noise is luck of the exact pixels, and a change is then judged on the K
+reads per image rather than on one (each noisy read counts as an image in the tallies).
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "paper"
@@ -25,19 +31,38 @@ def truth_of(path: Path) -> int:
     return int(path.stem.split("_")[0])
 
 
-def run_set(name: str, files: list[Path], hint: bool, verbose: bool, reader: str = "both"):
-    """A :class:`~layercode.benchstats.Tally` of ``reader`` on ``files``."""
+def with_noise(photo, sigma: float, seed: int):
+    """``photo`` with Gaussian noise of ``sigma`` levels (0–255) added to its RGB, rounded
+    and clipped (alpha, greyness and chroma spacing kept); ``seed`` fixes the noise."""
+    import numpy as np
+
+    noise = np.random.default_rng(seed).normal(0.0, sigma, photo.rgb.shape).astype(np.float32)
+    rgb = np.clip(np.rint(photo.rgb + noise), 0, 255).astype(np.uint8)
+    return replace(photo, rgb=rgb, _rgba=None, _shrunk=None)
+
+
+def run_set(name: str, files: list[Path], hint: bool, verbose: bool, reader: str = "both",
+            noise: float = 0.0, seeds: int = 0):
+    """A :class:`~layercode.benchstats.Tally` of ``reader`` on ``files``; with ``seeds`` > 0
+    each file is read that many times with noise of ``noise`` levels instead of once as it is."""
     from layercode.benchstats import Tally
     from layercode.decode import read_photo
     from layercode.decode.readers import read_tag
 
     tally = Tally(name)
     for f in files:
-        result = read_tag(read_photo(f), reader, bits=24 if hint else None, check="none")
+        photo = read_photo(f)
         expected = truth_of(f)
-        tally.add(result.found, result.id == expected, result.seconds,
-                  candidate_right=bool(result.bits) and result.bits == format(expected, "024b"))
-        if verbose:
+        marks = []
+        for seed in range(seeds) if seeds > 0 else [None]:
+            taken = photo if seed is None else with_noise(photo, noise, seed)
+            result = read_tag(taken, reader, bits=24 if hint else None, check="none")
+            tally.add(result.found, result.id == expected, result.seconds,
+                      candidate_right=bool(result.bits) and result.bits == format(expected, "024b"))
+            marks.append("." if not result.found else "R" if result.id == expected else "X")
+        if verbose and seeds > 0:
+            print(f"  {f.name}: {''.join(marks)}  (R read, X misread, . refused; seeds 0-{seeds - 1})", flush=True)
+        elif verbose:
             verdict = "refused" if not result.found else "ok" if result.id == expected else f"MISREAD {result.id}"
             print(f"  {f.name}: {verdict} conf {result.confidence:.2f} {result.seconds:.3f} s {result.reason}",
                   flush=True)
@@ -65,9 +90,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-hint", action="store_true", help="do not tell the decoder the length (24 bits)")
     parser.add_argument("--reader", choices=("both", "scan", "graph"), default="both",
                         help="both (default): the profile reader, then the graph decoder where it abstains")
+    parser.add_argument("--noise", type=float, default=1.0, metavar="SIGMA",
+                        help="with --seeds: noise of SIGMA levels (0-255) added to the RGB (default 1)")
+    parser.add_argument("--seeds", type=int, default=0, metavar="K",
+                        help="read each image K times with noise (seeds 0..K-1) instead of once as it is")
     parser.add_argument("--json", action="store_true", help="print one JSON object per set")
     parser.add_argument("-v", "--verbose", action="store_true", help="one line per image")
     args = parser.parse_args(argv)
+    if args.seeds < 0 or not args.noise >= 0:
+        print("error: --seeds and --noise must not be negative", file=sys.stderr)
+        return 2
     if not args.data.is_dir():
         print(f"error: the paper data folder {args.data} is absent", file=sys.stderr)
         return 2
@@ -81,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         folder, pattern = SETS[name]
         files = sorted((args.data / folder).glob(pattern))[:: max(1, args.step) if name == "jpeg" else 1][: args.limit]
-        tally = run_set(name, files, not args.no_hint, args.verbose, args.reader)
+        tally = run_set(name, files, not args.no_hint, args.verbose, args.reader, args.noise, args.seeds)
         total.merge(tally)
         if name != "jpeg":
             renders.merge(tally)

@@ -50,3 +50,29 @@ def test_line_of_a_set_with_nothing_refused():
     t = Tally("x")
     t.add(True, True, 0.25)
     assert "refused –" in t.line() and "250.0 ms" in t.line()
+
+
+def test_noise_is_seeded_small_and_keeps_the_alpha():
+    import numpy as np
+
+    from layercode.decode import photo_from_array
+
+    rgb = np.random.default_rng(5).integers(0, 256, (64, 64, 3), dtype=np.uint8)
+    rgb[:8] = 255  # clipped at the top, not wrapped round
+    alpha = np.ones((64, 64), np.float32)
+    photo = photo_from_array(rgb, alpha)
+    a, b, c = (bench_decode.with_noise(photo, 1.0, seed) for seed in (0, 0, 1))
+    assert np.array_equal(a.rgb, b.rgb) and not np.array_equal(a.rgb, c.rgb)
+    assert a.alpha is photo.alpha and a.rgb.dtype == np.uint8 and np.array_equal(photo.rgb, rgb)
+    change = a.rgb[8:].astype(int) - rgb[8:]
+    assert 0.9 < change.std() < 1.15 and np.abs(change).max() <= 6
+    assert a.rgb[:8].min() >= 248 and a.rgb[:8].max() == 255
+
+
+def test_run_set_with_seeds_reads_each_image_that_many_times():
+    folder = bench_decode.DATA / "renders" / "successful"
+    files = sorted(folder.glob("10104559_*.png"))
+    if not files:
+        pytest.skip(f"the authors' renders are absent ({folder})")
+    tally = bench_decode.run_set("successful", files, hint=True, verbose=False, noise=1.0, seeds=2)
+    assert (tally.total, tally.read, tally.misread) == (2, 2, 0)

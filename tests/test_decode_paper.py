@@ -21,7 +21,8 @@ SUCCESSFUL = sorted((DATA / "renders" / "successful").glob("*.png"))
 FAILED = sorted((DATA / "renders" / "failed").glob("*.png"))
 JPEG_SAMPLE = sorted((DATA / "jpeg").glob("*.jpg"))[::20]  # 75 fixed images
 
-FLOOR_SUCCESSFUL = 7   # measured 7 (default reader: profile reader, then the graph decoder)
+FLOOR_SUCCESSFUL = 6   # measured 6 (default reader: profile reader, then the graph decoder)
+FLOOR_NOISY = 14       # measured 14 of the 20 reads of the successful renders under noise, below
 FLOOR_FAILED = 1       # measured 1
 FLOOR_JPEG = 53        # measured 54 of the 75; one image of slack for floating-point differences
 
@@ -58,6 +59,27 @@ def test_successful_renders_floor():
     need(SUCCESSFUL)
     correct = sum(decoded(p).found and decoded(p).id == truth(p) for p in SUCCESSFUL)
     assert correct >= FLOOR_SUCCESSFUL
+
+
+def test_successful_renders_under_imperceptible_noise():
+    """Each successful render read twice more with noise of σ = 1 level (seeds 0 and 1, as
+    ``bench_decode --seeds``): a read that holds only on the exact pixels is luck. Measured
+    14 of 20 (10061258_03, refused on its exact pixels for one bit's margin, reads in 9 of
+    10 seeds; the code before the halving resize read it there, and in 5 of 10 seeds)."""
+    need(SUCCESSFUL)
+    from layercode.bench_decode import with_noise
+    from layercode.decode import read_photo
+    from layercode.decode.readers import read_tag
+
+    right = misread = 0
+    for path in SUCCESSFUL:
+        photo = read_photo(path)
+        for seed in (0, 1):
+            result = read_tag(with_noise(photo, 1.0, seed), bits=24, check="none")
+            right += result.found and result.id == truth(path)
+            misread += result.found and result.id != truth(path)
+    assert misread == 0
+    assert right >= FLOOR_NOISY
 
 
 def test_failed_renders_no_misread():

@@ -175,16 +175,28 @@ def _pil_to_array(img) -> np.ndarray:
 
 
 def resize_by(array: np.ndarray, scale: float, upscale: str = "cubic") -> np.ndarray:
-    """``array`` (H×W or H×W×C) resized by ``scale`` (area averaging down; ``upscale``
-    "cubic" or "linear" interpolation up); the array itself when ``scale`` is 1."""
+    """``array`` (H×W or H×W×C) resized by ``scale``: down by area averaging, halved (2×2
+    means) while the factor left is at most 1/2 and then by the rest; up by ``upscale``
+    "cubic" or "linear" interpolation; the array itself when ``scale`` is 1.
+
+    (OpenCV's 2×2 area mean takes 0.4–0.9 ms on a 2048² RGBA image, its other factors
+    5–10 ms; on the authors' renders under imperceptible noise the halved pictures read as
+    often or more often, see docs/decoder.md.)"""
     import cv2
 
     if abs(scale - 1.0) < 1e-6:
         return array
     h, w = array.shape[:2]
     size = (max(1, int(round(w * scale))), max(1, int(round(h * scale))))
-    up = cv2.INTER_CUBIC if upscale == "cubic" else cv2.INTER_LINEAR
-    return cv2.resize(array, size, interpolation=cv2.INTER_AREA if scale < 1 else up)
+    if scale > 1:
+        return cv2.resize(array, size, interpolation=cv2.INTER_CUBIC if upscale == "cubic" else cv2.INTER_LINEAR)
+    while scale <= 0.5 and min(array.shape[:2]) >= 2:
+        h, w = array.shape[0] // 2, array.shape[1] // 2  # (an odd last row or column is left out)
+        array = cv2.resize(array[: 2 * h, : 2 * w], (w, h), interpolation=cv2.INTER_AREA)
+        scale *= 2
+    if array.shape[1] == size[0] and array.shape[0] == size[1]:
+        return array
+    return cv2.resize(array, size, interpolation=cv2.INTER_AREA)
 
 
 def rgb_part(image: np.ndarray) -> np.ndarray:
