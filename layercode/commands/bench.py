@@ -7,6 +7,8 @@ import time
 
 BENCHMARKS = (
     ("decoding the paper authors' images", "layercode.bench_decode", []),
+    ("the authors' renders under imperceptible noise (sigma 1, 10 seeds)", "layercode.bench_decode",
+     ["--sets", "successful,failed", "--seeds", "10", "-v"]),
     ("decoding renders of real meshes", "layercode.bench_meshes", []),
     ("false accepts on striped meshes without our tag", "layercode.bench_untagged", []),
     ("G-code throughput", "layercode.bench_gcode", []),
