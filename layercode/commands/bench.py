@@ -18,7 +18,7 @@ BENCHMARKS = (
 
 def register(sub) -> None:
     p = sub.add_parser("bench", help="run the benchmarks and print their figures")
-    p.add_argument("--only", choices=[m.split(".")[-1] for _, m, _ in BENCHMARKS], action="append",
+    p.add_argument("--only", choices=list(dict.fromkeys(m.split(".")[-1] for _, m, _ in BENCHMARKS)), action="append",
                    help="run only these (repeatable)")
     p.set_defaults(func=run)
 
