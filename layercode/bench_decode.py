@@ -7,10 +7,11 @@ often the best candidate string was right, reported or not (what reading alone a
 is the file name ``<code>_<view>``: the code in decimal, 24 bits, most significant bit first;
 images are decoded with ``--raw --bits 24`` (``--no-hint`` lets the decoder find the length).
 
-``--noise SIGMA --seeds K`` reads every image K more times with Gaussian noise of SIGMA levels
-added to its RGB (seeds 0 … K−1; σ = 1 cannot be seen): a read that holds on the image but
-not under such noise is luck of the exact pixels, and a change is then judged on the K
-reads per image rather than on one (each noisy read counts as an image in the tallies).
+``--seeds K [--noise SIGMA]`` reads every image K times instead, each with Gaussian noise of
+SIGMA levels (default 1, which cannot be seen) added to its RGB, seeds 0 … K−1: a read that
+holds on the image but not under such noise is luck of the exact pixels, and a change is then
+judged on the K reads per image rather than on one (each noisy read counts as an image in
+the tallies).
 """
 
 from __future__ import annotations
@@ -33,10 +34,12 @@ def truth_of(path: Path) -> int:
 
 def with_noise(photo, sigma: float, seed: int):
     """``photo`` with Gaussian noise of ``sigma`` levels (0–255) added to its RGB, rounded
-    and clipped (alpha, greyness and chroma spacing kept); ``seed`` fixes the noise."""
+    and clipped (alpha, greyness and chroma spacing kept: a grey photo gets the same noise in
+    every channel); ``seed`` fixes the noise."""
     import numpy as np
 
-    noise = np.random.default_rng(seed).normal(0.0, sigma, photo.rgb.shape).astype(np.float32)
+    shape = photo.rgb.shape[:2] + (1,) if photo.grey else photo.rgb.shape
+    noise = np.random.default_rng(seed).normal(0.0, sigma, shape).astype(np.float32)
     rgb = np.clip(np.rint(photo.rgb + noise), 0, 255).astype(np.uint8)
     return replace(photo, rgb=rgb, _rgba=None, _shrunk=None)
 

@@ -67,6 +67,8 @@ def test_noise_is_seeded_small_and_keeps_the_alpha():
     change = a.rgb[8:].astype(int) - rgb[8:]
     assert 0.9 < change.std() < 1.15 and np.abs(change).max() <= 6
     assert a.rgb[:8].min() >= 248 and a.rgb[:8].max() == 255
+    grey = bench_decode.with_noise(photo_from_array(rgb[..., 0]), 1.0, 0)
+    assert grey.grey and (grey.rgb[..., 0] == grey.rgb[..., 2]).all() and not np.array_equal(grey.rgb[..., 0], rgb[..., 0])
 
 
 def test_run_set_with_seeds_reads_each_image_that_many_times():

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from layercode import codec
-from layercode.decode.levels import two_levels
+from layercode.decode.levels import split_at_jumps, two_levels
 
 BITS = "100110010010001101110010"
 
@@ -121,3 +121,32 @@ def test_rows_of_many_lengths_at_once_equal_the_reference_bit_for_bit():
             assert np.array_equal(c[r], cr[0], equal_nan=True)
             alone = two_levels(y[r, :m], order)
             assert np.array_equal(alone[1], mr[0], equal_nan=True) and np.array_equal(alone[2], cr[0], equal_nan=True)
+
+
+# the layers of the authors' failed render 10058439_18 along a streamline from the top
+# cylinder onto the sphere (working px): the width doubles at the crease after layer 16
+CREASE = [3.8, 3.3, 7.2, 6.8, 6.9, 3.4, 6.6, 6.7, 6.4, 3.2, 3.3, 6.2, 3.1, 6.2, 3.1, 3.1, 5.9,
+          15.0, 6.9, 12.6, 12.0, 10.8, 10.4, 4.9, 10.0, 4.5, 8.9]
+
+
+def test_a_crease_gets_a_fit_on_each_side():
+    y, log_m = np.log(CREASE), math.log(1.985)
+    truth = format(10058439, "024b")
+    z, margin, c = two_levels(y[None])
+    assert codec.frame_from_pair_bits(pair_bits_from_levels(z[0])) != truth  # one trend: two layers wrong
+    z2, margin2, c2 = split_at_jumps(y[None], z, margin, c, log_m, jump=1.3)
+    assert codec.frame_from_pair_bits(pair_bits_from_levels(z2[0])) == truth
+    assert margin2.min() > 0.8 and abs(c2[0] - log_m) < 0.1
+    assert (z == two_levels(y[None])[0]).all()  # the inputs are not changed
+
+
+def test_a_lone_wide_layer_is_no_crease():
+    # a thick layer measured too wide beside a thin one (a JPEG's blur) jumps by more than M,
+    # but the width does not change on one side of it: the string keeps its one trend
+    units = inner_units(BITS)
+    y = np.log(3.0 * units)
+    y[17] = np.log(3.0 * 2.9)  # after a thin layer (16), before a thick one (18)
+    assert np.flatnonzero(np.abs(np.diff(y)) > 1.3 * math.log(2)).tolist() == [16]
+    z, margin, c = two_levels(y[None])
+    z2, margin2, c2 = split_at_jumps(y[None], z, margin, c, math.log(2), jump=1.3)
+    assert (z2 == z).all() and (margin2 == margin).all() and (c2 == c).all()

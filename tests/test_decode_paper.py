@@ -23,8 +23,8 @@ JPEG_SAMPLE = sorted((DATA / "jpeg").glob("*.jpg"))[::20]  # 75 fixed images
 
 FLOOR_SUCCESSFUL = 6   # measured 6 (default reader: profile reader, then the graph decoder)
 FLOOR_NOISY = 14       # measured 14 of the 20 reads of the successful renders under noise, below
-FLOOR_FAILED = 1       # measured 1
-FLOOR_JPEG = 53        # measured 54 of the 75; one image of slack for floating-point differences
+FLOOR_FAILED = 2       # measured 2
+FLOOR_JPEG = 55        # measured 56 of the 75; one image of slack for floating-point differences
 
 
 def need(files):

@@ -81,3 +81,80 @@ def two_levels(y: np.ndarray, order: int = 1, iterations: int = 8, sizes: np.nda
     margin = np.where(valid, np.abs(y - trend.T - c[:, None] / 2) / (np.abs(c[:, None]) / 2), 0.0)
     z = thick.astype(np.int8)
     return (z[0], margin[0], c[0]) if single else (z, margin, c)
+
+
+def split_at_jumps(y: np.ndarray, z: np.ndarray, margin: np.ndarray, c: np.ndarray, log_m: float,
+                   jump: float, order: int = 1, sizes: np.ndarray | None = None, min_part: int = 6,
+                   min_step: float = 1.0):
+    """Refit the strings whose layers jump in width by more than ``jump`` × log M from one
+    layer to the next — more than a code of thin and thick layers can (a thin layer beside a
+    thick one differs by log M): the projected width changed at once there (a crease between
+    two faces, a cylinder meeting a sphere). Each part between such jumps gets a
+    :func:`two_levels` fit of its own; a row is refitted only where every part has at least
+    ``min_part`` layers and both levels, with a contrast near log M, and where the parts' thin
+    levels (their linear trends) differ at every cut by at least ``min_step`` × log M — a
+    thin layer on one side as wide as a thick one on the other, which no single trend fits
+    (a lone layer measured too wide or narrow leaves the levels on both sides alike), and
+    where the parts' weakest layer stands clearer of its threshold than the one trend's.
+    ``y``, ``sizes`` and (z, margin, c) as for and from :func:`two_levels` (K×n); returns
+    (z, margin, c), new arrays with the refitted rows changed (the inputs as they are when
+    no row is refitted)."""
+    y = np.atleast_2d(np.asarray(y, np.float64))
+    k, n = y.shape
+    sizes = np.full(k, n) if sizes is None else np.asarray(sizes, np.int64)
+    # each row's part bounds: 0, the layer after every jump, the row's size
+    bounds = np.zeros((k, n + 1), bool)
+    bounds[:, 1:n] = (np.abs(np.diff(y, axis=1)) > jump * log_m) & (np.arange(1, n) < sizes[:, None])
+    jumped = bounds.any(1)
+    if not jumped.any():
+        return z, margin, c
+    bounds[:, 0] = True
+    bounds[np.arange(k), sizes] = True
+    row, at = np.nonzero(bounds[jumped])
+    row = np.flatnonzero(jumped)[row]
+    inner = row[1:] == row[:-1]  # consecutive bounds of one row: a part between them
+    part_row, a, b = row[1:][inner], at[:-1][inner], at[1:][inner]
+    shortest = np.full(k, n + 1)
+    np.minimum.at(shortest, part_row, b - a)
+    keep = (shortest >= min_part)[part_row]
+    part_row, a, b = part_row[keep], a[keep], b[keep]
+    if not len(part_row):
+        return z, margin, c
+    size = b - a
+    width = int(size.max())
+    index = np.minimum(a[:, None] + np.arange(width), n - 1)
+    parts = y[part_row[:, None], index]
+    zp, mp, cp = two_levels(parts, order, sizes=size)  # every part as alone
+    rows = np.unique(part_row)
+    slot = np.searchsorted(rows, part_row)
+    fine = np.isfinite(cp) & (cp > 0.5 * log_m) & (cp < 1.6 * log_m)
+    ok = np.ones(len(rows), bool)
+    np.logical_and.at(ok, slot, fine)
+    # each part's thin level a0 + a1·i (i: layer index in the row): least squares on y − c·z
+    valid = np.arange(width) < size[:, None]
+    i = np.where(valid, a[:, None] + np.arange(width), 0).astype(np.float64)
+    t = np.where(valid, parts - np.nan_to_num(cp)[:, None] * zp, 0.0)
+    s1, si, sii = size.astype(np.float64), i.sum(1), (i * i).sum(1)
+    st, sit = t.sum(1), (i * t).sum(1)
+    slope = (s1 * sit - si * st) / (s1 * sii - si * si)
+    level = (st - slope * si) / s1
+    same = slot[1:] == slot[:-1]  # the cut between two consecutive parts of one row, at b of the first
+    cut = b[:-1].astype(np.float64) - 0.5
+    step = np.abs(level[1:] - level[:-1] + (slope[1:] - slope[:-1]) * cut)
+    np.logical_and.at(ok, slot[1:][same], step[same] >= min_step * log_m)
+    # the parts must classify every layer more clearly than the one trend did
+    weakest = np.full(len(rows), np.inf)
+    np.minimum.at(weakest, slot, np.where(valid, np.nan_to_num(mp, nan=-np.inf), np.inf).min(1))  # (NaN: no two levels)
+    before = np.where(np.arange(n) < sizes[rows, None], margin[rows], np.inf).min(1)
+    ok &= weakest > before
+    if not ok.any():
+        return z, margin, c
+    z, margin, c = z.copy(), margin.copy(), c.copy()
+    take = ok[slot]
+    for q in np.flatnonzero(take).tolist():
+        r, lo, hi = int(part_row[q]), int(a[q]), int(b[q])
+        z[r, lo:hi], margin[r, lo:hi] = zp[q, :hi - lo], mp[q, :hi - lo]
+    sums = np.bincount(slot, np.nan_to_num(cp), len(rows))
+    counts = np.bincount(slot, minlength=len(rows))
+    c[rows[ok]] = (sums / counts)[ok]
+    return z, margin, c

@@ -36,7 +36,7 @@ import numpy as np
 from layercode import codec
 from layercode.decode import segment
 from layercode.decode.io import Photo, photo_from_array, resize_by, rgb_part
-from layercode.decode.levels import two_levels
+from layercode.decode.levels import split_at_jumps, two_levels
 from layercode.decode.profiles import (Runs, distinct_streamlines, level_profiles, normal_field,
                                        profile_runs, ragged_index, row_of, row_offsets, seed_points,
                                        trace_streamlines)
@@ -66,6 +66,10 @@ class ScanSettings:
     level_windows: tuple = (2.0, 5.0)  # the cut follows the local mid-level over ± this many widths (0: fixed 0.5);
                                    # the strings found with each window vote together
     trend_order: int = 1           # polynomial drift of the layer width along one string
+    jump: float = 1.3              # neighbouring layers differing by more than this × log M: a crease,
+                                   # each side its own level fit (0: off)
+    min_part: int = 6              # the parts must have at least this many layers
+    min_step: float = 1.0          # and their thin levels differ at the jump by this × log M
     loose: float = 0.25            # with a length hint: marker pairs stand out by cut − this × log M
     local_runs: int = 4            # the thin-layer level is taken within ± this many runs
     cell_widths: float = 3.0       # sites: start markers in one square of this many widths
@@ -579,6 +583,9 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
         first, size = np.array(new).T
         at = np.minimum(first[:, None] + np.arange(size.max()), len(logs) - 1)  # (past a row's end: ignored)
         z, margin, contrast = two_levels(logs[at], settings.trend_order, sizes=size)
+        if settings.jump > 0:
+            z, margin, contrast = split_at_jumps(logs[at], z, margin, contrast, log_m, settings.jump,
+                                                 settings.trend_order, size, settings.min_part, settings.min_step)
         for n in np.unique(size).tolist():
             rows = np.flatnonzero(size == n)
             got = bits_of_levels(z[rows, :n], margin[rows, :n], contrast[rows], log_m)
