@@ -21,7 +21,8 @@ SUCCESSFUL = sorted((DATA / "renders" / "successful").glob("*.png"))
 FAILED = sorted((DATA / "renders" / "failed").glob("*.png"))
 JPEG_SAMPLE = sorted((DATA / "jpeg").glob("*.jpg"))[::20]  # 75 fixed images
 
-FLOOR_SUCCESSFUL = 6   # measured 6 (default reader: profile reader, then the graph decoder)
+FLOOR_SUCCESSFUL = 6   # measured 6 (default reader: profile reader, then the graph decoder; 7 before
+                       # the halving resize, whose 10061258_03 is luck either way: see the noise test)
 FLOOR_NOISY = 14       # measured 14 of the 20 reads of the successful renders under noise, below
 FLOOR_FAILED = 2       # measured 2
 FLOOR_JPEG = 55        # measured 56 of the 75; one image of slack for floating-point differences

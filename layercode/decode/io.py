@@ -191,8 +191,8 @@ def resize_by(array: np.ndarray, scale: float, upscale: str = "cubic") -> np.nda
     if scale > 1:
         return cv2.resize(array, size, interpolation=cv2.INTER_CUBIC if upscale == "cubic" else cv2.INTER_LINEAR)
     while scale <= 0.5 and min(array.shape[:2]) >= 2:
-        h, w = array.shape[0] // 2, array.shape[1] // 2  # (an odd last row or column is left out)
-        array = cv2.resize(array[: 2 * h, : 2 * w], (w, h), interpolation=cv2.INTER_AREA)
+        half_h, half_w = array.shape[0] // 2, array.shape[1] // 2  # (an odd last row or column is left out)
+        array = cv2.resize(array[: 2 * half_h, : 2 * half_w], (half_w, half_h), interpolation=cv2.INTER_AREA)
         scale *= 2
     if array.shape[1] == size[0] and array.shape[0] == size[1]:
         return array

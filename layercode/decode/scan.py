@@ -582,9 +582,10 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
             return
         first, size = np.array(new).T
         at = np.minimum(first[:, None] + np.arange(size.max()), len(logs) - 1)  # (past a row's end: ignored)
-        z, margin, contrast = two_levels(logs[at], settings.trend_order, sizes=size)
+        widths = logs[at]
+        z, margin, contrast = two_levels(widths, settings.trend_order, sizes=size)
         if settings.jump > 0:
-            z, margin, contrast = split_at_jumps(logs[at], z, margin, contrast, log_m, settings.jump,
+            z, margin, contrast = split_at_jumps(widths, z, margin, contrast, log_m, settings.jump,
                                                  settings.trend_order, size, settings.min_part, settings.min_step)
         for n in np.unique(size).tolist():
             rows = np.flatnonzero(size == n)
