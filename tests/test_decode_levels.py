@@ -140,6 +140,16 @@ def test_a_crease_gets_a_fit_on_each_side():
     assert (z == two_levels(y[None])[0]).all()  # the inputs are not changed
 
 
+def test_the_profile_reader_reads_a_crease_with_a_fit_on_each_side():
+    from layercode.decode import scan
+
+    y, log_m = np.log(CREASE)[None], math.log(1.985)
+    split = scan.read_levels(y, log_m)[0]
+    assert split is not None and split[0] == format(10058439, "024b")
+    one_trend = scan.read_levels(y, log_m, settings=scan.ScanSettings(jump=0))[0]
+    assert one_trend is None or one_trend[0] != split[0]
+
+
 def test_a_lone_wide_layer_is_no_crease():
     # a thick layer measured too wide beside a thin one (a JPEG's blur) jumps by more than M,
     # but the width does not change on one side of it: the string keeps its one trend

@@ -571,7 +571,8 @@ def test_read_levels_equals_the_row_loop():
             rows.append(row[::-1] if rng.random() < 0.5 else row)  # read either way
             rows.append(rng.normal(0, 0.5, n))  # no string
         block = np.array(rows) + 1.5
-        got, want = scan.read_levels(block, log_m), reference_read_levels(block, log_m)
+        got = scan.read_levels(block, log_m, settings=scan.ScanSettings(jump=0))  # (the reference: one trend)
+        want = reference_read_levels(block, log_m)
         assert len(got) == len(want)
         for a, b in zip(got, want):
             assert (a is None) == (b is None)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["two_levels"]
+__all__ = ["two_levels", "split_at_jumps"]
 
 
 def two_levels(y: np.ndarray, order: int = 1, iterations: int = 8, sizes: np.ndarray | None = None):

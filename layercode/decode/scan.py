@@ -44,9 +44,9 @@ from layercode.decode.result import BLANK_REASON, vote_confidence
 from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
 __all__ = ["ScanSettings", "ScanResult", "Colours", "chromaticity", "fit_colours", "label_changes", "object_mask",
-           "stripe_width", "stripe_value", "fit_log_m",
-           "two_levels", "standing_out_rows", "standing_out", "marker_pairs_rows", "marker_pairs", "read_levels", "bits_of_levels",
-           "strings_in_runs", "vote", "scan_decode"]
+           "stripe_width", "stripe_value", "fit_log_m", "two_levels", "standing_out_rows", "standing_out",
+           "marker_pairs_rows", "marker_pairs", "fit_levels", "read_levels", "bits_of_levels", "strings_in_runs",
+           "vote", "scan_decode"]
 
 
 @dataclass(frozen=True)
@@ -434,17 +434,29 @@ def marker_pairs_rows(above: np.ndarray, offsets: np.ndarray, log_m: float, log_
     return r, i - offsets[r], j - offsets[r]
 
 
-def read_levels(logl: np.ndarray, log_m: float, order: int = 1) -> list:
+def fit_levels(logl: np.ndarray, log_m: float, order: int = 1, sizes: np.ndarray | None = None,
+               settings: ScanSettings = ScanSettings()):
+    """(z, margin, contrast) of :func:`two_levels` on the strings' log widths (K×n, each
+    row's first ``sizes`` values), each side of a crease fitted on its own
+    (:func:`split_at_jumps` with ``settings.jump``, ``min_part``, ``min_step``; jump 0: off)."""
+    z, margin, contrast = two_levels(logl, order, sizes=sizes)
+    if settings.jump > 0:
+        z, margin, contrast = split_at_jumps(logl, z, margin, contrast, log_m, settings.jump, order, sizes,
+                                             settings.min_part, settings.min_step)
+    return z, margin, contrast
+
+
+def read_levels(logl: np.ndarray, log_m: float, order: int = 1, settings: ScanSettings = ScanSettings()) -> list:
     """Framed data bits from the log widths of the layers between two markers (K×n, one
     string per row, all of one length): per row (data bits in printed order, margin of
     every data bit) or None.
 
-    The layers are split into two levels (:func:`two_levels`); a bit is 1 where the level
+    The layers are split into two levels (:func:`fit_levels`); a bit is 1 where the level
     changes, and its margin is the smaller of its two layers' margins. A row is dropped
     when the level contrast is not near log M, or when it does not start (in one of the two
     directions) with two thin layers and the guard bits 0 … 1.
     """
-    return bits_of_levels(*two_levels(logl, order), log_m)
+    return bits_of_levels(*fit_levels(logl, log_m, order, settings=settings), log_m)
 
 
 def bits_of_levels(z: np.ndarray, margin: np.ndarray, contrast: np.ndarray, log_m: float) -> list:
@@ -582,11 +594,7 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
             return
         first, size = np.array(new).T
         at = np.minimum(first[:, None] + np.arange(size.max()), len(logs) - 1)  # (past a row's end: ignored)
-        widths = logs[at]
-        z, margin, contrast = two_levels(widths, settings.trend_order, sizes=size)
-        if settings.jump > 0:
-            z, margin, contrast = split_at_jumps(widths, z, margin, contrast, log_m, settings.jump,
-                                                 settings.trend_order, size, settings.min_part, settings.min_step)
+        z, margin, contrast = fit_levels(logs[at], log_m, settings.trend_order, size, settings)
         for n in np.unique(size).tolist():
             rows = np.flatnonzero(size == n)
             got = bits_of_levels(z[rows, :n], margin[rows, :n], contrast[rows], log_m)
