@@ -9,6 +9,7 @@ BENCHMARKS = (
     ("decoding the paper authors' images", "layercode.bench_decode", []),
     ("the authors' renders under imperceptible noise (sigma 1, 10 seeds)", "layercode.bench_decode",
      ["--sets", "successful,failed", "--seeds", "10", "-v"]),
+    ("held-out check of the abstention limits on the authors' images", "layercode.bench_calibration", []),
     ("decoding renders of real meshes", "layercode.bench_meshes", []),
     ("false accepts on striped meshes without our tag", "layercode.bench_untagged", []),
     ("G-code throughput", "layercode.bench_gcode", []),

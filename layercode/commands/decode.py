@@ -182,10 +182,10 @@ def _report(outcomes, args: argparse.Namespace) -> int:
             status = 1
         if args.json:
             out = result.to_dict()
-            out.pop("stages", None)
+            stages = out.pop("stages")
             if expected is not None:
                 out.update(expected_id=expected, matches=result.found and result.id == expected)
-            out["stages"] = result.stages
+            out["stages"] = stages
             print(json.dumps(out), flush=True)
         elif result.found:
             verdict = "" if expected is None else "  the planned ID" if planned else f"  NOT the planned ID {expected}"

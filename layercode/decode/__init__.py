@@ -293,9 +293,9 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
         detail["paths"] = v.paths
     result = DecodeResult(False, bits=v.bits, id=payload.id, check=payload.check, confidence=conf,
                           paths=v.count, format=fmt.to_dict(), stages=stages, detail=detail)
-    stages.update(min_agreement=round(v.min_agreement, 3), share=round(share, 3), vote_starts=v.starts,
+    stages.update(min_agreement=v.min_agreement, share=share, vote_starts=v.starts,  # (unrounded: bench_calibration)
                   exact_starts=v.exact, exact_markers=v.exact_markers,
-                  min_margin=round(v.min_margin, 3), orientation=round(v.orientation, 3))
+                  min_margin=v.min_margin, orientation=v.orientation)
     # check bits vouch for the bits; but on a length most starts did not read, a misframed
     # string passes a CRC-8 one time in 256: there the vote must also hold as a raw one, and
     # so where another length is read at more starts (a string cut short by a false marker)

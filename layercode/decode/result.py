@@ -53,5 +53,17 @@ class DecodeResult:
             "seconds": round(float(self.seconds), 4),
             "reason": self.reason or None,
             "format": self.format,
-            "stages": self.stages,
+            "stages": rounded(self.stages),
         }
+
+
+def rounded(value, digits: int = 4):
+    """``value`` with every float in it (in dicts, lists, tuples) rounded to ``digits``: the
+    stages keep the vote's statistics exact, the ``--json`` output need not."""
+    if isinstance(value, float):
+        return round(value, digits)
+    if isinstance(value, dict):
+        return {k: rounded(v, digits) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [rounded(v, digits) for v in value]
+    return value

@@ -657,8 +657,8 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
         return refuse("no string length matches the payload format")
     passed, count, length, fmt, voted, agreement, exact, payload, margin = best
     share = count / all_sites
-    stages.update(sites=count, exact=exact, agreement=round(agreement, 3), share=round(share, 3),
-                  margin=round(margin, 3), voted=voted)  # the vote, kept when it is refused
+    stages.update(sites=count, exact=exact, agreement=agreement, share=share,
+                  margin=margin, voted=voted)  # the vote, kept when it is refused (unrounded: bench_calibration replays the limits)
     open_raw = bits is None and fmt.is_raw
     reasons = []
     if payload.blank:
