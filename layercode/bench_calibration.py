@@ -22,6 +22,7 @@ import itertools
 import json
 import sys
 import time
+from collections import Counter
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -117,6 +118,7 @@ def load_votes(path: Path) -> list[Vote]:
 
 
 def _blank(bits: str | None) -> bool:
+    """No vote, or one without a 1: no ID (:func:`layercode.payload.decode_payload`)."""
     return not bits or "1" not in bits
 
 
@@ -130,7 +132,6 @@ def vote_arrays(votes: list[Vote]) -> dict:
     a["graph_right"] = np.array([v.graph_bits == v.truth for v in votes])
     a["scan_voted"] = np.array([not _blank(v.scan_bits) for v in votes])
     a["graph_voted"] = np.array([not _blank(v.graph_bits) for v in votes])
-    a["scan_any"] = np.array([bool(v.scan_bits) for v in votes])
     a["agree_bits"] = np.array([bool(v.scan_bits) and v.graph_bits == v.scan_bits for v in votes])
     return a
 
@@ -161,7 +162,7 @@ def replay(a: dict, scan_ok, graph_ok):
     bit ratios) the graph decoder; where both refuse, the agreeing rule."""
     from layercode.decode.readers import AGREEING_MARGIN, AGREEING_STARTS
 
-    agree = a["scan_any"] & (a["scan_margin"] >= AGREEING_MARGIN) & (
+    agree = a["scan_voted"] & (a["scan_margin"] >= AGREEING_MARGIN) & (
         a["agree_bits"] | (a["graph_exact_of_scan"] >= AGREEING_STARTS))
     rest = ~scan_ok & ~a["untagged"]
     return scan_ok | rest & ~graph_ok & agree, rest & graph_ok
@@ -174,7 +175,8 @@ def _accepted(a: dict, limits: Limits):
 
 def answers(votes: list[Vote], limits: Limits) -> list[str | None]:
     """The bits the chain reports on each image under ``limits`` (None: refused)."""
-    by_scan, by_graph = replay(vote_arrays(votes), *_accepted(vote_arrays(votes), limits))
+    a = vote_arrays(votes)
+    by_scan, by_graph = replay(a, *_accepted(a, limits))
     return [v.scan_bits if s else v.graph_bits if g else None for v, s, g in zip(votes, by_scan, by_graph)]
 
 
@@ -245,8 +247,6 @@ def _pct(values) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import numpy as np
-
     from layercode.decode import read_photo
     from layercode.errors import LayerCodeError
 
@@ -301,15 +301,8 @@ def main(argv: list[str] | None = None) -> int:
           f"misread {_pct([wrong[now, r['test']].sum() / r['images'] for r in runs])}")
     picked = [grid[r["chosen"]] for r in runs]
     print(f"  the current limits were chosen on {sum(p == current for p in picked)} of {len(runs)} halves; "
-          f"commonest choices: " + "; ".join(f"{p.short()} ×{c}" for p, c in _commonest(picked, 3)))
+          f"commonest choices: " + "; ".join(f"{p.short()} ×{c}" for p, c in Counter(picked).most_common(3)))
     return 1 if differ else 0
-
-
-def _commonest(items: list, k: int) -> list:
-    counts: dict = {}
-    for item in items:
-        counts[item] = counts.get(item, 0) + 1
-    return sorted(counts.items(), key=lambda kv: -kv[1])[:k]
 
 
 if __name__ == "__main__":
