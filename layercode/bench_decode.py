@@ -20,7 +20,6 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "paper"
@@ -41,7 +40,7 @@ def with_noise(photo, sigma: float, seed: int):
     shape = photo.rgb.shape[:2] + (1,) if photo.grey else photo.rgb.shape
     noise = np.random.default_rng(seed).normal(0.0, sigma, shape).astype(np.float32)
     rgb = np.clip(np.rint(photo.rgb + noise), 0, 255).astype(np.uint8)
-    return replace(photo, rgb=rgb, _rgba=None, _shrunk=None)
+    return photo.with_rgb(rgb)
 
 
 def run_set(name: str, files: list[Path], hint: bool, verbose: bool, reader: str = "both",

@@ -67,6 +67,8 @@ def test_noise_is_seeded_small_and_keeps_the_alpha():
     change = a.rgb[8:].astype(int) - rgb[8:]
     assert 0.9 < change.std() < 1.15 and np.abs(change).max() <= 6
     assert a.rgb[:8].min() >= 248 and a.rgb[:8].max() == 255
+    looked = photo.shrunk(0.5)  # the looks a decode keeps are not carried over to the noisy copy
+    assert not np.array_equal(bench_decode.with_noise(photo, 1.0, 0).shrunk(0.5), looked)
     grey = bench_decode.with_noise(photo_from_array(rgb[..., 0]), 1.0, 0)
     assert grey.grey and (grey.rgb[..., 0] == grey.rgb[..., 2]).all() and not np.array_equal(grey.rgb[..., 0], rgb[..., 0])
 

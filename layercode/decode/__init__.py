@@ -23,7 +23,7 @@ import numpy as np
 
 from layercode import codec
 from layercode.decode import ratios, regions, segment, walk
-from layercode.decode.io import MAX_PIXELS, Photo, photo_from_array, read_photo, resize_by, rgb_part
+from layercode.decode.io import MAX_PIXELS, Photo, photo_from_array, read_photo, rgb_part
 from layercode.decode.result import BLANK_REASON, DecodeResult, vote_confidence
 from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
@@ -94,16 +94,19 @@ def _labels_at(photo: Photo, scale: float, model, background, width_px: float | 
     if box is None:
         image = photo.shrunk(scale)
     else:
-        x0, y0, x1, y1 = box
-        image = resize_by((photo.rgb if photo.alpha is None else photo.rgba)[y0:y1, x0:x1], scale)
+        image = photo.resized(box, scale)
     rgb = rgb_part(image)
     alpha = None if photo.alpha is None else image[..., 3].astype(np.float32) * np.float32(1 / 255)
-    if alpha is None and background is None:
-        background = segment.estimate_background(rgb, scale=scale)
-    mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background, scale=scale,
-                                   origin=(0, 0) if box is None else box[:2])
     light = segment.lightness(rgb)
-    mask = segment.reject_highlights_shadows(light, mask, rgb=None if photo.grey else rgb)
+    if box is None and background is None:  # the first look, as the profile reader's
+        mask, background = photo.kept(("object", scale), lambda: segment.object_mask(rgb, alpha, photo.grey,
+                                                                                      scale=scale))
+    else:
+        if alpha is None and background is None:
+            background = segment.estimate_background(rgb, scale=scale)
+        mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background, scale=scale,
+                                       origin=(0, 0) if box is None else box[:2])
+        mask = segment.reject_highlights_shadows(light, mask, rgb=None if photo.grey else rgb)
     feats = segment.colour_features(rgb, light, photo.grey, 4 * (width_px or 8.0), mask, linear=linear)
     if model is None:
         if mask.sum() < 50:

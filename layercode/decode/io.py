@@ -31,6 +31,8 @@ class Photo:
     _rgba: np.ndarray | None = None
     chroma_step: int = 1
     _shrunk: tuple | None = None  # (scale, array) of the last shrunk() call
+    _kept: dict | None = None  # kept() values by key
+    _halves: list | None = None  # the photo, then halved once, twice, … (halved())
 
     @property
     def rgba(self) -> np.ndarray:
@@ -41,17 +43,61 @@ class Photo:
             self._rgba = np.dstack([self.rgb, a])
         return self._rgba
 
+    def with_rgb(self, rgb: np.ndarray) -> "Photo":
+        """The same photo with other colour pixels of the same size (noise added, say), none
+        of the looks kept for this one."""
+        return Photo(rgb, self.alpha, self.grey, chroma_step=self.chroma_step)
+
     def shrunk(self, scale: float) -> np.ndarray:
         """The photo (RGBA where it has alpha, else RGB) resized by ``scale`` ≤ 1 by area
         averaging, kept for the next call with the same scale: both readers take their first
         look at the same size. Read-only for the caller."""
         if self._shrunk is None or self._shrunk[0] != scale:
             whole = self.rgb if self.alpha is None else self.rgba
-            small = resize_by(whole, scale)
+            small = self.resized((0, 0, whole.shape[1], whole.shape[0]), scale)
             if small is not whole:
                 small.flags.writeable = False
             self._shrunk = (scale, small)
         return self._shrunk[1]
+
+    def resized(self, box, scale: float, upscale: str = "cubic") -> np.ndarray:
+        """:func:`resize_by` of the photo's ``box`` (x0, y0, x1, y1 px; RGBA where it has
+        alpha, else RGB), its halvings taken from the photo's (:meth:`halved`) where the box's
+        corner falls on their pixels: the same 2×2 means. Read-only for the caller."""
+        x0, y0, x1, y1 = box
+        whole = self.rgb if self.alpha is None else self.rgba
+        crop = whole if tuple(box) == (0, 0, whole.shape[1], whole.shape[0]) else whole[y0:y1, x0:x1]
+        times = 0 if scale > 1 or abs(scale - 1.0) < 1e-6 else _halvings(crop.shape, scale)
+        if times == 0 or x0 % (1 << times) or y0 % (1 << times):
+            return resize_by(crop, scale, upscale)
+        top, left = y0 >> times, x0 >> times
+        halves = self.halved(times)[top:top + (crop.shape[0] >> times), left:left + (crop.shape[1] >> times)]
+        return _area_to(halves, _size_by(crop.shape, scale))
+
+    def halved(self, times: int) -> np.ndarray:
+        """The photo (RGBA where it has alpha, else RGB) halved ``times`` times as
+        :func:`resize_by` halves it, kept for the next call (read-only)."""
+        if self._halves is None:
+            self._halves = [self.rgb if self.alpha is None else self.rgba]
+        while len(self._halves) <= times:
+            half = _halve(self._halves[-1])
+            half.flags.writeable = False
+            self._halves.append(half)
+        return self._halves[times]
+
+    def kept(self, key, make):
+        """``make()`` the first time ``key`` is asked for, then the same value again: what both
+        readers find in their first look (the object's mask at the probe scale). Arrays in it
+        are read-only."""
+        if self._kept is None:
+            self._kept = {}
+        if key not in self._kept:
+            value = make()
+            for part in value if isinstance(value, tuple) else (value,):
+                if isinstance(part, np.ndarray):
+                    part.flags.writeable = False
+            self._kept[key] = value
+        return self._kept[key]
 
 
 def _scale_to_uint8(array: np.ndarray) -> np.ndarray:
@@ -186,14 +232,42 @@ def resize_by(array: np.ndarray, scale: float, upscale: str = "cubic") -> np.nda
 
     if abs(scale - 1.0) < 1e-6:
         return array
-    h, w = array.shape[:2]
-    size = (max(1, int(round(w * scale))), max(1, int(round(h * scale))))
+    size = _size_by(array.shape, scale)
     if scale > 1:
         return cv2.resize(array, size, interpolation=cv2.INTER_CUBIC if upscale == "cubic" else cv2.INTER_LINEAR)
-    while scale <= 0.5 and min(array.shape[:2]) >= 2:
-        half_h, half_w = array.shape[0] // 2, array.shape[1] // 2  # (an odd last row or column is left out)
-        array = cv2.resize(array[: 2 * half_h, : 2 * half_w], (half_w, half_h), interpolation=cv2.INTER_AREA)
-        scale *= 2
+    for _ in range(_halvings(array.shape, scale)):
+        array = _halve(array)
+    return _area_to(array, size)
+
+
+def _size_by(shape: tuple, scale: float) -> tuple[int, int]:
+    """(width, height) of an image of ``shape`` resized by ``scale``."""
+    h, w = shape[:2]
+    return max(1, int(round(w * scale))), max(1, int(round(h * scale)))
+
+
+def _halvings(shape: tuple, scale: float) -> int:
+    """How often :func:`resize_by` halves an image of ``shape`` on its way to ``scale`` ≤ 1:
+    while the factor left is at most 1/2 and both sides at least 2."""
+    h, w = shape[:2]
+    times = 0
+    while scale <= 0.5 and min(h, w) >= 2:
+        h, w, scale, times = h // 2, w // 2, scale * 2, times + 1
+    return times
+
+
+def _halve(array: np.ndarray) -> np.ndarray:
+    """2×2 means (an odd last row or column is left out)."""
+    import cv2
+
+    half_h, half_w = array.shape[0] // 2, array.shape[1] // 2
+    return cv2.resize(array[: 2 * half_h, : 2 * half_w], (half_w, half_h), interpolation=cv2.INTER_AREA)
+
+
+def _area_to(array: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """``array`` resized to ``size`` (width, height) by area averaging; itself at that size."""
+    import cv2
+
     if array.shape[1] == size[0] and array.shape[0] == size[1]:
         return array
     return cv2.resize(array, size, interpolation=cv2.INTER_AREA)

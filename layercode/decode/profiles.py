@@ -25,8 +25,8 @@ import cv2
 import numpy as np
 
 __all__ = ["Profiles", "Runs", "ragged_index", "normal_field", "seed_points", "trace_streamlines", "trace_profiles",
-           "distinct_streamlines", "distinct_profiles", "level_profiles", "level_profile", "profile_runs",
-           "run_lengths", "row_offsets", "row_of"]
+           "distinct_streamlines", "distinct_profiles", "level_profiles", "level_profiles_windows", "level_profile",
+           "profile_runs", "run_lengths", "row_offsets", "row_of"]
 
 
 def normal_field(value: np.ndarray, mask: np.ndarray, width: float):
@@ -295,23 +295,36 @@ def level_profiles(values: np.ndarray, offsets: np.ndarray, window: int) -> np.n
 
     Each row is padded with ``window`` copies of its first and last sample, so one running
     maximum and minimum over all rows sees what the row alone would with replicated ends."""
+    return level_profiles_windows(values, offsets, [window])[0]
+
+
+def level_profiles_windows(values: np.ndarray, offsets: np.ndarray, windows: list) -> list:
+    """:func:`level_profiles` for each of ``windows``, the rows padded once for the widest: a
+    narrower window reaches no further into the copies, which all equal the end sample."""
     values = np.asarray(values, np.float32)
     sizes = np.diff(offsets)
-    if window < 1 or not len(values):
-        return values
+    widest = max(windows)
+    if widest < 1 or not len(values):
+        return [values for _ in windows]
     first, last = offsets[:-1][sizes > 0], offsets[1:][sizes > 0] - 1
     copies = np.ones(len(values), np.int64)
-    copies[first] += window
-    copies[last] += window
+    copies[first] += widest
+    copies[last] += widest
     p = np.repeat(values, copies)[None]
     at = np.cumsum(copies) - copies  # where the copies of each sample start
-    at[first] += window
-    kernel = np.ones((1, 2 * window + 1), np.uint8)
-    hi = cv2.dilate(p, kernel, borderType=cv2.BORDER_REPLICATE)[0][at]
-    lo = cv2.erode(p, kernel, borderType=cv2.BORDER_REPLICATE)[0][at]
-    out = values - (hi + lo) / 2 + np.float32(0.5)
+    at[first] += widest
     short = np.repeat(sizes < 3, sizes)  # rows of fewer than 3 samples stay as they are
-    out[short] = values[short]
+    out = []
+    for window in windows:
+        if window < 1:
+            out.append(values)
+            continue
+        kernel = np.ones((1, 2 * window + 1), np.uint8)
+        hi = cv2.dilate(p, kernel, borderType=cv2.BORDER_REPLICATE)[0][at]
+        lo = cv2.erode(p, kernel, borderType=cv2.BORDER_REPLICATE)[0][at]
+        levelled = values - (hi + lo) / 2 + np.float32(0.5)
+        levelled[short] = values[short]
+        out.append(levelled)
     return out
 
 

@@ -35,12 +35,13 @@ import numpy as np
 
 from layercode import codec
 from layercode.decode import segment
-from layercode.decode.io import Photo, photo_from_array, resize_by, rgb_part
+from layercode.decode.io import Photo, photo_from_array, rgb_part
 from layercode.decode.levels import split_at_jumps, two_levels
-from layercode.decode.profiles import (Runs, distinct_streamlines, level_profiles, normal_field,
+from layercode.decode.profiles import (Runs, distinct_streamlines, level_profiles_windows, normal_field,
                                        profile_runs, ragged_index, row_of, row_offsets, seed_points,
                                        trace_streamlines)
 from layercode.decode.result import BLANK_REASON, vote_confidence
+from layercode.decode.segment import object_mask
 from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
 __all__ = ["ScanSettings", "ScanResult", "Colours", "chromaticity", "fit_colours", "label_changes", "object_mask",
@@ -137,6 +138,7 @@ class Colours:
         if self.space == "chroma":  # c · axis with c = (rgb + ε) / Σ(rgb + ε), as two projections
             axis = (c1 - c0) / np.float32(np.dot(c1 - c0, c1 - c0))
             eps = np.float32(CHROMA_EPS * 255)
+            rgb = np.ascontiguousarray(rgb, dtype=np.float32)  # (converted once for both projections)
             along = self._project(rgb, axis, -eps * float(axis.sum()))
             total = self._project(rgb, np.ones(3, np.float32), -3 * eps)
             return along / total - np.float32(np.dot(axis, c0))
@@ -246,17 +248,6 @@ def stripe_width(labels: np.ndarray) -> float:
     return float(np.median(runs)) if len(runs) >= 20 else float("nan")
 
 
-def object_mask(rgb: np.ndarray, alpha, grey: bool, background=None, scale: float = 1.0, origin=(0, 0)):
-    """(mask, background): the object's pixels (alpha, else away from the border colour)
-    without highlights and shadows; ``rgb`` is the photo resized by ``scale`` from ``origin``
-    (photo px)."""
-    if alpha is None and background is None:
-        background = segment.estimate_background(rgb, scale=scale)
-    mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background, scale=scale, origin=origin)
-    light = segment.lightness(rgb)
-    return segment.reject_highlights_shadows(light, mask, rgb=None if grey else rgb), background
-
-
 def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     """The working-scale picture of the stripes, or a reason string.
 
@@ -267,12 +258,11 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     """
     stages: dict = {}
     h0, w0 = photo.rgb.shape[:2]
-    image = photo.rgb if photo.alpha is None else photo.rgba
     probe = min(1.0, settings.probe_side_px / max(h0, w0))
     small = photo.shrunk(probe)
     alpha = None if photo.alpha is None else small[..., 3].astype(np.float32) / 255
     rgb = rgb_part(small)
-    mask, background = object_mask(rgb, alpha, photo.grey, scale=probe)
+    mask, background = photo.kept(("object", probe), lambda: object_mask(rgb, alpha, photo.grey, scale=probe))
     # a subsampled JPEG's colour is as fine as its first look once a look pixel spans a colour sample
     colours = fit_colours(rgb, mask, chroma=probe * photo.chroma_step <= 1 and not photo.grey)
     if colours is None:
@@ -293,7 +283,7 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     x0, y0 = max(0, int(xs[0] / probe) - pad), max(0, int(ys[0] / probe) - pad)
     x1, y1 = min(w0, int((xs[1] + 1) / probe) + pad), min(h0, int((ys[1] + 1) / probe) + pad)
     scale = min(settings.max_upscale, settings.target_width_px / width_full)
-    crop = resize_by(image[y0:y1, x0:x1], scale, "linear")
+    crop = photo.resized((x0, y0, x1, y1), scale, "linear")
     alpha = None if photo.alpha is None else crop[..., 3].astype(np.float32) / 255
     rgb = rgb_part(crop)
     mask, _ = object_mask(rgb, alpha, photo.grey, background, scale, (x0, y0))
@@ -549,10 +539,9 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
     profiles = distinct_streamlines(traced, settings.step_px)
     stages["profiles"] = len(profiles)
     # one row of runs per (level window, profile), the windows one after the other
-    per_window = [profile_runs(level_profiles(profiles.values, profiles.offsets,
-                                              int(round(widths * width / settings.step_px))),
-                               profiles.offsets, settings.step_px, settings.min_run_px)
-                  for widths in settings.level_windows]
+    windows = [int(round(widths * width / settings.step_px)) for widths in settings.level_windows]
+    per_window = [profile_runs(levelled, profiles.offsets, settings.step_px, settings.min_run_px)
+                  for levelled in level_profiles_windows(profiles.values, profiles.offsets, windows)]
     runs = Runs.join(per_window)
     stages["seeds"] = len(seeds)
     log_n = math.log(N)

@@ -8,6 +8,7 @@ Grey images (no chroma) are clustered on lightness after removing the slow shadi
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import cv2
@@ -48,6 +49,24 @@ RAMP_GAIN = 2.0
 """The ramp is used where it leaves at most 1/``RAMP_GAIN`` of the border's spread."""
 
 
+_BLAS = None  # threadpoolctl's controller of the BLAS threads once asked for; False without it
+
+
+def _one_blas_thread():
+    """A context in which BLAS runs on one thread (threadpoolctl; no change without it). Its
+    threads gain nothing on products as small as the table's ramp and, on a busy machine,
+    wait for each other many times longer than the product takes (each output element is
+    summed by one thread either way: the same numbers)."""
+    global _BLAS
+    if _BLAS is None:
+        try:
+            from threadpoolctl import ThreadpoolController
+            _BLAS = ThreadpoolController()
+        except ImportError:
+            _BLAS = False
+    return _BLAS.limit(limits=1, user_api="blas") if _BLAS else contextlib.nullcontext()
+
+
 def _border(image: np.ndarray) -> np.ndarray:
     """The pixels of the image border (top, bottom, left and right rows), in that order."""
     return np.concatenate([image[0], image[-1], image[:, 0], image[:, -1]])
@@ -73,10 +92,11 @@ def fit_ramp(rgb: np.ndarray, scale: float = 1.0, keep: float = 0.8) -> np.ndarr
     f·x·y over the image border (x, y in photo px / 1000): least squares, then again on the
     ``keep`` share of border pixels it fits best (an object or shadow touching the border)."""
     terms, values = _border_terms(rgb.shape[:2], scale), _border(rgb).astype(np.float64)
-    coef = np.linalg.lstsq(terms, values, rcond=None)[0]
-    residual = np.abs(terms @ coef - values).max(1)
-    best = residual <= np.quantile(residual, keep)
-    return np.linalg.lstsq(terms[best], values[best], rcond=None)[0]
+    with _one_blas_thread():
+        coef = np.linalg.lstsq(terms, values, rcond=None)[0]
+        residual = np.abs(terms @ coef - values).max(1)
+        best = residual <= np.quantile(residual, keep)
+        return np.linalg.lstsq(terms[best], values[best], rcond=None)[0]
 
 
 def background_colour(background: Background, shape: tuple[int, int], scale: float = 1.0,
@@ -92,7 +112,8 @@ def background_colour(background: Background, shape: tuple[int, int], scale: flo
     # per channel a rank-3 product: (a + c·y + e·y², b + f·y, d) · (1, x, x²)
     rows = np.stack([a + c * y + e * y * y, b + f * y, np.broadcast_to(d, (3, h))], 2)  # 3×H×3
     powers = np.stack([np.ones_like(x), x, x * x]).astype(np.float32)
-    return (rows.reshape(3 * h, 3).astype(np.float32) @ powers).reshape(3, h, w)
+    with _one_blas_thread():
+        return (rows.reshape(3 * h, 3).astype(np.float32) @ powers).reshape(3, h, w)
 
 
 def estimate_background(rgb: np.ndarray, noise_factor: float = 3.0, lost_share: float = 1.25,
@@ -108,6 +129,20 @@ def estimate_background(rgb: np.ndarray, noise_factor: float = 3.0, lost_share: 
     resized by ``scale``). Where the border's spread exceeds :data:`RAMP_SPREAD` levels and
     a quadratic ramp (:func:`fit_ramp`) leaves ≤ 1/:data:`RAMP_GAIN` of it, the distances
     are to the ramp (a table lit unevenly, a vignette)."""
+    return _background_and_object(rgb, noise_factor, lost_share, flood_share, scale)[0]
+
+
+def background_and_object(rgb: np.ndarray, scale: float = 1.0) -> tuple[Background, np.ndarray]:
+    """(:func:`estimate_background` of ``rgb``, :func:`foreground_mask` of ``rgb`` with it and
+    ``erode_px`` 1): the estimate finds that mask on its way (the same distances and the same
+    object pixels), so it is not found twice."""
+    background, flooded, cut = _background_and_object(rgb, scale=scale)
+    return background, flooded if background.flood else cut
+
+
+def _background_and_object(rgb: np.ndarray, noise_factor: float = 3.0, lost_share: float = 1.25,
+                           flood_share: float = 1.2, scale: float = 1.0):
+    """(background, object pixels with the flood, without) of :func:`estimate_background`."""
     border = _border(rgb).astype(np.int16)
     colour = np.median(border, axis=0)
     spread = float(np.percentile(np.abs(border - np.round(colour).astype(np.int16)).max(1), 99))
@@ -125,9 +160,9 @@ def estimate_background(rgb: np.ndarray, noise_factor: float = 3.0, lost_share: 
     if tight < loose and np.count_nonzero(dist > tight) >= lost_share * np.count_nonzero(dist > loose):
         loose = tight
     inner = ~background_region(dist)
-    flood = np.count_nonzero(_object_pixels(dist, loose, inner, scale)) >= \
-        flood_share * np.count_nonzero(_object_pixels(dist, loose, None, scale))
-    return Background(found.colour, loose, flood=bool(flood), ramp=ramp)
+    flooded, cut = _object_pixels(dist, loose, inner, scale), _object_pixels(dist, loose, None, scale)
+    flood = np.count_nonzero(flooded) >= flood_share * np.count_nonzero(cut)
+    return Background(found.colour, loose, flood=bool(flood), ramp=ramp), flooded, cut
 
 
 def _distance(rgb: np.ndarray, colour: np.ndarray) -> np.ndarray:
@@ -135,8 +170,8 @@ def _distance(rgb: np.ndarray, colour: np.ndarray) -> np.ndarray:
     colour (3,) or one per pixel (3×H×W, :func:`background_colour`)."""
     if np.ndim(colour) == 1:
         ref = np.clip(np.asarray(colour, np.float32).round(), 0, 255).astype(np.uint8)
-        diff = cv2.absdiff(rgb, np.broadcast_to(ref, rgb.shape).copy())
-        return cv2.max(cv2.max(diff[..., 0], diff[..., 1]), diff[..., 2])
+        r, g, b = cv2.split(cv2.absdiff(rgb, (*ref.tolist(), 0)))  # (the colour as a scalar: whole levels)
+        return cv2.max(cv2.max(r, g), b)
     far = None
     for channel, plane in zip(cv2.split(rgb), colour):
         gap = cv2.absdiff(channel.astype(np.float32), plane)
@@ -196,6 +231,19 @@ def foreground_mask(rgb: np.ndarray, alpha: np.ndarray | None = None, erode_px: 
         kernel = np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8)
         mask = cv2.erode(mask.astype(np.uint8), kernel) > 0
     return mask
+
+
+def object_mask(rgb: np.ndarray, alpha, grey: bool, background=None, scale: float = 1.0, origin=(0, 0)):
+    """(mask, background): the object's pixels (alpha, else away from the border colour)
+    without highlights and shadows; ``rgb`` is the photo resized by ``scale`` from ``origin``
+    (photo px). Without alpha and ``background``, the background is estimated."""
+    if alpha is None and background is None and tuple(origin) == (0, 0):
+        background, mask = background_and_object(rgb, scale)
+    else:
+        if alpha is None and background is None:
+            background = estimate_background(rgb, scale=scale)
+        mask = foreground_mask(rgb, alpha, erode_px=1, background=background, scale=scale, origin=origin)
+    return reject_highlights_shadows(lightness(rgb), mask, rgb=None if grey else rgb), background
 
 
 def _median(values: np.ndarray) -> float:
