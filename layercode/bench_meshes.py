@@ -3,10 +3,11 @@
 
 Each mesh is printed along its longest axis with 3 copies of a 24-bit ID + CRC-8 (as the
 paper's virtual evaluation does), rendered from views sampled on the sphere without the poles,
-and decoded four times: without a length hint, with the plan's format (`layercode decode
---plan`), and as a photo — composited on a grey table with sensor noise, saved as a JPEG
+and decoded five times: without a length hint, with the plan's format (`layercode decode
+--plan`), as a photo — composited on a grey table with sensor noise, saved as a JPEG
 (quality 90, 4:2:0 chroma, as phones save) and read back from the file without a hint — on an
-evenly lit table and on one lit unevenly (:func:`uneven_table`).
+evenly lit table and on one lit unevenly (:func:`uneven_table`), and shrunk to a quarter of
+its size (:data:`FARTHER`), as if photographed from farther away.
 Prints images read, misread (a confident wrong answer), refused, and times.
 """
 
@@ -58,6 +59,7 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
     tally, planned = Tally(f"meshes {size}², no hint"), Tally(f"meshes {size}², with plan")
     photos = Tally(f"meshes {size}², JPEG photo")
     uneven = Tally(f"meshes {size}², uneven table")
+    farther = Tally(f"meshes {size}² at 1/{FARTHER} ({size // FARTHER}²)")
     skipped = 0
     rng = random.Random(seed)
     fmt = PayloadFormat(bits=24, check="crc8")
@@ -73,29 +75,36 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
             continue
         for view in views(per_mesh, rng):
             read_view(tally, mesh, plan, code, view, size, reader, path.name if verbose else None, planned, photos,
-                      uneven)
-    return tally, planned, photos, uneven, skipped
+                      uneven, farther)
+    return tally, planned, photos, uneven, farther, skipped
 
 
 def read_view(tally, mesh, plan, code: int, view, size: int, reader: str, label: str | None = None,
-              planned=None, photos=None, uneven=None) -> None:
+              planned=None, photos=None, uneven=None, farther=None) -> None:
     """Render ``mesh`` tagged by ``plan`` from ``view`` (azimuth, elevation °) at ``size``²,
     read it with ``reader`` without a length hint and add the outcome to ``tally`` (given
     ``planned``, read it with the plan's format and add that outcome there; given ``photos``
     and ``uneven``, read it as a JPEG photo, :func:`jpeg_photo`, on an even grey table and on
-    :func:`uneven_table`, and add those there); ``label``: print the outcomes so."""
+    :func:`uneven_table`, and add those there; given ``farther``, read it shrunk to
+    1/:data:`FARTHER` of its size, as from that many times farther away); ``label``: print
+    the outcomes so."""
+    import cv2
+
     from layercode.decode import photo_from_array
     from layercode.decode.readers import read_tag
     from layercode.render import render_plan
 
     rgba = render_plan(mesh, plan, view=view, size=size)
     photo = photo_from_array(rgba)
-    tables = {"JPEG photo": lambda: (128, 128, 136), "uneven table": lambda: uneven_table(rgba.shape[:2])}
+    photos_of = {"JPEG photo": lambda: jpeg_photo(rgba, (128, 128, 136)),
+                 "uneven table": lambda: jpeg_photo(rgba, uneven_table(rgba.shape[:2])),
+                 "farther": lambda: photo_from_array(cv2.resize(rgba, (size // FARTHER, size // FARTHER),
+                                                                interpolation=cv2.INTER_AREA))}
     for into, options, how in ((tally, {}, "no hint"), (planned, plan.decode_options(), "with the plan"),
-                               (photos, {}, "JPEG photo"), (uneven, {}, "uneven table")):
+                               (photos, {}, "JPEG photo"), (uneven, {}, "uneven table"), (farther, {}, "farther")):
         if into is None:
             continue
-        result = read_tag(jpeg_photo(rgba, tables[how]()) if how in tables else photo, reader, **options)
+        result = read_tag(photos_of[how]() if how in photos_of else photo, reader, **options)
         into.add(result.found, result.id == code, result.seconds)
         if label is not None:
             print(f"  {label} view {view[0]:.0f},{view[1]:.0f} ({how}): "
@@ -136,6 +145,10 @@ def jpeg_photo(rgba, background=(128, 128, 136), noise: float = 2.0, quality: in
         os.unlink(path)
 
 
+FARTHER = 4
+"""The renders are read a fifth time shrunk by this factor (area mean): the part as small in
+the frame as from 4× farther away (2048² → 512², layers about 4 px instead of 16)."""
+
 SHAPE_VIEWS = [(30.0, 15.0), (100.0, 0.0), (200.0, 25.0), (300.0, -10.0), (60.0, 30.0), (150.0, 10.0)]
 
 
@@ -170,12 +183,13 @@ def main(argv=None) -> int:
     if not DATA.is_dir():
         print(f"meshes: skipped, shared data absent ({DATA})")
         return 0
-    tally, planned, photos, uneven, skipped = run(args.limit, args.views, args.size, verbose=args.verbose,
+    tally, planned, photos, uneven, farther, skipped = run(args.limit, args.views, args.size, verbose=args.verbose,
                                                   reader=args.reader)
     print(tally.line() + (f" ({skipped} meshes too small for the tag)" if skipped else ""))
     print(planned.line())
     print(photos.line())
     print(uneven.line())
+    print(farther.line())
     return 0
 
 

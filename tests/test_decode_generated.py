@@ -147,3 +147,17 @@ def test_photo_on_an_unevenly_lit_table(shape, view):
     result = read_tag(uneven)
     assert result.found, result.reason
     assert result.id == 7654321 and result.check == "ok"
+
+
+def test_bench_meshes_reads_a_view_as_from_farther_away():
+    """`bench_meshes`'s fifth read: the render shrunk to a quarter (1024² → 256²), still read
+    right."""
+    pytest.importorskip("layercode.render")
+    from layercode.bench_meshes import FARTHER, read_view
+    from layercode.benchstats import Tally
+
+    mesh, plan = _plan_and_mesh("vase")
+    near, far = Tally("near"), Tally("far")
+    read_view(near, mesh, plan, 7654321, (30.0, 15.0), 1024, "both", farther=far)
+    assert FARTHER == 4 and (near.total, far.total) == (1, 1)
+    assert (near.read, far.read, far.misread) == (1, 1, 0)
