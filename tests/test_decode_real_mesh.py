@@ -62,8 +62,8 @@ def test_a_material_close_to_the_background_keeps_its_layers():
                                (84.00099012511001, -32.41760934921384)).rgba)
     assert photo.alpha is None and photo.chroma_step == 2
     rgb = rgb_part(photo.shrunk(0.25))
-    near = segment.estimate_background(rgb, flood_share=np.inf)  # (the cut alone, without the flood)
-    otsu = segment.estimate_background(rgb, lost_share=np.inf, flood_share=np.inf)
+    near = segment.estimate_background(rgb, flood_share=np.inf, light_share=np.inf)  # (the cut alone, without the flood)
+    otsu = segment.estimate_background(rgb, lost_share=np.inf, flood_share=np.inf, light_share=np.inf)
     assert near.threshold < otsu.threshold
     kept = [segment.foreground_mask(rgb, None, 1, b).sum() for b in (near, otsu)]
     assert kept[0] > 1.5 * kept[1]

@@ -89,6 +89,31 @@ def test_reads_m3_without_being_told():
     assert abs(res.M - 3.0) < 0.4
 
 
+def test_reads_past_a_layer_widened_like_a_marker_with_the_length_given():
+    # a face parallel to the layers (the top of a step) widens the layer it shows: a thick
+    # layer of every copy drawn 4 h splits the strings; with the length and check bits a
+    # matched pair may hold it
+    units = list(codec.encode_units(BITS))
+    for at in (3, 8, 10):
+        assert units[at] == 2.0
+        rgb, alpha = stripes(units[:at] + [4.0] + units[at + 1:], angle_deg=10.0)
+        res = scan_decode(rgb, alpha, bits=8)
+        assert res is not None and res.id == ID and res.bits == BITS
+        assert scan_decode(rgb, alpha, bits=8, settings=scan.ScanSettings(ledges=0)) is None
+        assert scan_decode(rgb, alpha, bits=len(BITS), check="none") is None  # raw: nothing vouches
+
+
+def test_marker_pairs_through_a_marker():
+    log_m, log_n = math.log(2.0), math.log(4.0)
+    above = np.zeros(60)
+    above[[0, 20, 33, 53]] = log_n
+    offsets = np.array([0, 60])
+    _, i, j = scan.marker_pairs_rows(above, offsets, log_m, log_n, data_bits=29)
+    assert list(zip(i, j)) == []
+    _, i, j = scan.marker_pairs_rows(above, offsets, log_m, log_n, data_bits=29, through=1)
+    assert list(zip(i, j)) == [(0, 33), (20, 53)]
+
+
 def test_refuses_stripes_without_markers():
     rng = np.random.default_rng(3)
     units = list(codec.data_units("".join(rng.choice(["0", "1"], 120))))

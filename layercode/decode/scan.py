@@ -72,6 +72,8 @@ class ScanSettings:
     min_part: int = 6              # the parts must have at least this many layers
     min_step: float = 1.0          # and their thin levels differ at the jump by this × log M
     loose: float = 0.25            # with a length hint: marker pairs stand out by cut − this × log M
+    ledges: int = 1                # with a length hint and check bits: markers a pair may hold between them
+                                   # where too few sites read it without (a step's top face widens its layer)
     local_runs: int = 4            # the thin-layer level is taken within ± this many runs
     cell_widths: float = 3.0       # sites: start markers in one square of this many widths
     min_sites: int = 3             # sites that voted for the length
@@ -397,9 +399,10 @@ def standing_out_rows(logl: np.ndarray, offsets: np.ndarray, local_runs: int = 4
 
 
 def marker_pairs_rows(above: np.ndarray, offsets: np.ndarray, log_m: float, log_n: float,
-                      data_bits: int | None = None, loose: float = 0.25):
+                      data_bits: int | None = None, loose: float = 0.25, through: int = 0):
     """:func:`marker_pairs` of every row at once (``above`` end to end, rows at ``offsets``):
-    (row, i, j) int64 arrays, ordered by row and then i, with i and j run indices within the row."""
+    (row, i, j) int64 arrays, ordered by row and then i, with i and j run indices within the row;
+    with ``data_bits``, a pair may hold up to ``through`` markers between them."""
     above = np.asarray(above)
     sizes = np.diff(offsets)
     row = row_of(offsets)
@@ -418,7 +421,7 @@ def marker_pairs_rows(above: np.ndarray, offsets: np.ndarray, log_m: float, log_
         i = np.nonzero(near)[0]
         i = i[(i - offsets[row[i]] + gap) < n[i]]
         j = i + gap
-        i = i[near[j] & (strong[j - 1] == strong[i])]
+        i = i[near[j] & (strong[j - 1] - strong[i] <= through)]
         j = i + gap
     r = row[i]
     return r, i - offsets[r], j - offsets[r]
@@ -589,11 +592,13 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
             got = bits_of_levels(z[rows, :n], margin[rows, :n], contrast[rows], log_m)
             read.update(zip([new[r] for r in rows.tolist()], got))
 
-    def collect(data_bits):
-        """Strings of the framed length ``data_bits`` (None: between consecutive markers),
-        grouped by length: [(bits, site key, margins, first and last sample, run row)]."""
+    def collect(data_bits, through=0):
+        """Strings of the framed length ``data_bits`` (None: between consecutive markers; else
+        up to ``through`` markers between them), grouped by length:
+        [(bits, site key, margins, first and last sample, run row)]."""
         groups: dict[int, list] = {}
-        rows, first_run, last_run = marker_pairs_rows(above, runs.offsets, log_m, log_n, data_bits, settings.loose)
+        rows, first_run, last_run = marker_pairs_rows(above, runs.offsets, log_m, log_n, data_bits,
+                                                      settings.loose, through)
         layers = last_run - first_run - 1
         found, seen_at = np.unique(layers, return_index=True)
         lengths = [n for n in found[np.argsort(seen_at)].tolist()  # (the lengths in the order first met)
@@ -617,6 +622,14 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
         return groups
 
     groups = collect(want)
+    if want is not None and not PayloadFormat(bits, check, ecc_symbols).is_raw and settings.ledges:
+        # a face parallel to the layers (a step's top) widens the layer it shows into a false
+        # marker; where too few sites read the hinted length, a pair may hold one (the check
+        # bits vouch for what it reads)
+        past = collect(want, settings.ledges)
+        plain_sites, past_sites = (len({g[1] for g in got.get(want, [])}) for got in (groups, past))
+        if plain_sites < settings.min_sites and past_sites > plain_sites:
+            groups = past
     if bits is None and groups:
         # the lengths proposed between consecutive markers, re-read with the markers matched
         # exactly that far apart (one noisy marker between them no longer splits the string)

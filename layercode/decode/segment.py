@@ -47,6 +47,8 @@ RAMP_SPREAD = 10.0
 """The border's spread (levels, 99th percentile) above which the table's colour is fitted as a ramp."""
 RAMP_GAIN = 2.0
 """The ramp is used where it leaves at most 1/``RAMP_GAIN`` of the border's spread."""
+DARK_BACKGROUND = 48
+"""A border colour whose brightest channel is below this (levels) is dark: the flood is gated there."""
 
 
 _BLAS = None  # threadpoolctl's controller of the BLAS threads once asked for; False without it
@@ -117,7 +119,7 @@ def background_colour(background: Background, shape: tuple[int, int], scale: flo
 
 
 def estimate_background(rgb: np.ndarray, noise_factor: float = 3.0, lost_share: float = 1.25,
-                        flood_share: float = 1.2, scale: float = 1.0) -> Background:
+                        flood_share: float = 1.2, scale: float = 1.0, light_share: float = 1.0) -> Background:
     """The median colour of the image border, and the distance to it above which a pixel is
     the object: half an Otsu threshold (≥ 12 levels) — or, where a cut just above the
     border's own spread (``noise_factor`` × its 99th percentile + 4, ≥ 8 levels) keeps
@@ -125,11 +127,13 @@ def estimate_background(rgb: np.ndarray, noise_factor: float = 3.0, lost_share: 
     background's colour (a blue-grey layer on a grey table) and the Otsu cut dropped its
     layers. Halos and shadows around an object add less (≤ 1.15× on every 15th of the
     authors' JPEGs). Where the pixels the background does not reach (``flood``) are
-    ``flood_share`` times those of the cut, they are the object too (``rgb`` is the photo
-    resized by ``scale``). Where the border's spread exceeds :data:`RAMP_SPREAD` levels and
+    ``flood_share`` times those of the cut on a background darker than
+    :data:`DARK_BACKGROUND` (its halos and soft shadows stand above its noise), else
+    ``light_share`` times (1: always), they are the object too (``rgb`` is the photo resized
+    by ``scale``). Where the border's spread exceeds :data:`RAMP_SPREAD` levels and
     a quadratic ramp (:func:`fit_ramp`) leaves ≤ 1/:data:`RAMP_GAIN` of it, the distances
     are to the ramp (a table lit unevenly, a vignette)."""
-    return _background_and_object(rgb, noise_factor, lost_share, flood_share, scale)[0]
+    return _background_and_object(rgb, noise_factor, lost_share, flood_share, scale, light_share)[0]
 
 
 def background_and_object(rgb: np.ndarray, scale: float = 1.0) -> tuple[Background, np.ndarray]:
@@ -141,7 +145,7 @@ def background_and_object(rgb: np.ndarray, scale: float = 1.0) -> tuple[Backgrou
 
 
 def _background_and_object(rgb: np.ndarray, noise_factor: float = 3.0, lost_share: float = 1.25,
-                           flood_share: float = 1.2, scale: float = 1.0):
+                           flood_share: float = 1.2, scale: float = 1.0, light_share: float = 1.0):
     """(background, object pixels with the flood, without) of :func:`estimate_background`."""
     border = _border(rgb).astype(np.int16)
     colour = np.median(border, axis=0)
@@ -161,7 +165,8 @@ def _background_and_object(rgb: np.ndarray, noise_factor: float = 3.0, lost_shar
         loose = tight
     inner = ~background_region(dist)
     flooded, cut = _object_pixels(dist, loose, inner, scale), _object_pixels(dist, loose, None, scale)
-    flood = np.count_nonzero(flooded) >= flood_share * np.count_nonzero(cut)
+    share = flood_share if max(colour) < DARK_BACKGROUND else light_share
+    flood = np.count_nonzero(flooded) >= share * np.count_nonzero(cut)
     return Background(found.colour, loose, flood=bool(flood), ramp=ramp), flooded, cut
 
 
