@@ -98,15 +98,13 @@ def _labels_at(photo: Photo, scale: float, model, background, width_px: float | 
     rgb = rgb_part(image)
     alpha = None if photo.alpha is None else image[..., 3].astype(np.float32) * np.float32(1 / 255)
     light = segment.lightness(rgb)
-    if box is None and background is None:  # the first look, as the profile reader's
-        mask, background = photo.kept(("object", scale), lambda: segment.object_mask(rgb, alpha, photo.grey,
-                                                                                      scale=scale))
-    else:
-        if alpha is None and background is None:
-            background = segment.estimate_background(rgb, scale=scale)
-        mask = segment.foreground_mask(rgb, alpha, erode_px=1, background=background, scale=scale,
-                                       origin=(0, 0) if box is None else box[:2])
-        mask = segment.reject_highlights_shadows(light, mask, rgb=None if photo.grey else rgb)
+
+    def find():
+        return segment.object_mask(rgb, alpha, photo.grey, background, scale, (0, 0) if box is None else box[:2],
+                                   light=light)
+
+    # the first look is the profile reader's: its mask is kept on the photo
+    mask, background = photo.kept(("object", scale), find) if box is None and background is None else find()
     feats = segment.colour_features(rgb, light, photo.grey, 4 * (width_px or 8.0), mask, linear=linear)
     if model is None:
         if mask.sum() < 50:

@@ -238,17 +238,20 @@ def foreground_mask(rgb: np.ndarray, alpha: np.ndarray | None = None, erode_px: 
     return mask
 
 
-def object_mask(rgb: np.ndarray, alpha, grey: bool, background=None, scale: float = 1.0, origin=(0, 0)):
+def object_mask(rgb: np.ndarray, alpha, grey: bool, background=None, scale: float = 1.0, origin=(0, 0),
+                light: np.ndarray | None = None):
     """(mask, background): the object's pixels (alpha, else away from the border colour)
     without highlights and shadows; ``rgb`` is the photo resized by ``scale`` from ``origin``
-    (photo px). Without alpha and ``background``, the background is estimated."""
+    (photo px), ``light`` its :func:`lightness` if already known. Without alpha and
+    ``background``, the background is estimated."""
     if alpha is None and background is None and tuple(origin) == (0, 0):
         background, mask = background_and_object(rgb, scale)
     else:
         if alpha is None and background is None:
             background = estimate_background(rgb, scale=scale)
         mask = foreground_mask(rgb, alpha, erode_px=1, background=background, scale=scale, origin=origin)
-    return reject_highlights_shadows(lightness(rgb), mask, rgb=None if grey else rgb), background
+    light = lightness(rgb) if light is None else light
+    return reject_highlights_shadows(light, mask, rgb=None if grey else rgb), background
 
 
 def _median(values: np.ndarray) -> float:
