@@ -183,8 +183,8 @@ def main(argv=None) -> int:
     if not DATA.is_dir():
         print(f"meshes: skipped, shared data absent ({DATA})")
         return 0
-    tally, planned, photos, uneven, farther, skipped = run(args.limit, args.views, args.size, verbose=args.verbose,
-                                                  reader=args.reader)
+    tally, planned, photos, uneven, farther, skipped = run(args.limit, args.views, args.size,
+                                                           verbose=args.verbose, reader=args.reader)
     print(tally.line() + (f" ({skipped} meshes too small for the tag)" if skipped else ""))
     print(planned.line())
     print(photos.line())

@@ -1,12 +1,15 @@
 """The held-out check of the abstention limits: its replay of the readers' chain."""
 
-from dataclasses import replace
+import json
+from dataclasses import asdict, replace
 
 import numpy as np
 import pytest
 
 from layercode import bench_calibration as cal
+from layercode.atomic import write_text
 from layercode.bench_decode import DATA, truth_of
+from layercode.errors import LayerCodeError
 
 TRUTH = "101100010000010111111110"
 WRONG = "101110100100000101111111"
@@ -57,14 +60,10 @@ def test_saved_votes_load_back_and_a_wrong_file_says_so(tmp_path):
     votes = [vote(), vote(name="y.png", scan_bits=None)]
     path = tmp_path / "votes.jsonl"
     assert cal.main(["--load", str(tmp_path / "absent.jsonl")]) == 2
-    from layercode.atomic import write_text
-    import json
-    from dataclasses import asdict
-
     write_text(path, "".join(json.dumps(asdict(v)) + "\n" for v in votes))
     assert cal.load_votes(path) == votes
     (tmp_path / "bad.jsonl").write_text('{"name": 1}\n')
-    with pytest.raises(Exception, match="no votes saved by --save"):
+    with pytest.raises(LayerCodeError, match="no votes saved by --save"):
         cal.load_votes(tmp_path / "bad.jsonl")
 
 
