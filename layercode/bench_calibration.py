@@ -26,7 +26,7 @@ from collections import Counter
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from layercode.bench_decode import DATA, SETS, truth_of
+from layercode.bench_decode import DATA, SETS, set_files, truth_of
 
 BITS = 24
 SCAN_GRID = dict(exact=(1, 2, 3, 4, 5, 6), agreement=(0.5, 0.55, 0.6, 0.65, 0.7, 0.75),
@@ -252,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(prog="python -m layercode.bench_calibration", description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=DATA, help="the paper data folder")
-    ap.add_argument("--step", type=int, default=1, help="every STEP-th image (by name) of each set")
+    ap.add_argument("--step", type=int, default=1, help="every STEP-th JPEG (by name), as bench_decode")
     ap.add_argument("--splits", type=int, default=100, help="random halves to choose and score on")
     ap.add_argument("--budget", type=float, default=0.005, help="misreads allowed on the half limits are chosen on")
     ap.add_argument("--save", type=Path, metavar="FILE", help="write the recorded votes to FILE (JSON lines)")
@@ -269,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"skipped: {args.data} is absent (the authors' images are not on this machine)")
         return 0
     else:
-        files = [f for sub, pattern in SETS.values() for f in sorted((args.data / sub).glob(pattern))[::args.step]]
+        files = [f for name in SETS for f in set_files(args.data, name, args.step)]
         started = time.perf_counter()
         votes = [read_votes(read_photo(f), f.name, format(truth_of(f), f"0{BITS}b")) for f in files]
         print(f"recorded both readers' votes on {len(votes)} images in {time.perf_counter() - started:.0f} s")

@@ -31,6 +31,13 @@ def truth_of(path: Path) -> int:
     return int(path.stem.split("_")[0])
 
 
+def set_files(data: Path, name: str, step: int = 1, limit: int | None = None) -> list[Path]:
+    """The images of set ``name`` under ``data``, by name: every ``step``-th of the JPEGs
+    (the renders all), at most ``limit``."""
+    folder, pattern = SETS[name]
+    return sorted((data / folder).glob(pattern))[:: max(1, step) if name == "jpeg" else 1][:limit]
+
+
 def with_noise(photo, sigma: float, seed: int):
     """``photo`` with Gaussian noise of ``sigma`` levels (0–255) added to its RGB, rounded
     and clipped (alpha, greyness and chroma spacing kept: a grey photo gets the same noise in
@@ -113,8 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         if name not in SETS:
             print(f"error: unknown set {name!r}; use {', '.join(SETS)}", file=sys.stderr)
             return 2
-        folder, pattern = SETS[name]
-        files = sorted((args.data / folder).glob(pattern))[:: max(1, args.step) if name == "jpeg" else 1][: args.limit]
+        files = set_files(args.data, name, args.step, args.limit)
         tally = run_set(name, files, not args.no_hint, args.verbose, args.reader, args.noise, args.seeds)
         total.merge(tally)
         if name != "jpeg":

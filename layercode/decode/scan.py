@@ -565,9 +565,8 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
         return refuse(f"M = {math.exp(log_m):.2f} is not below N = {N}")
 
     cell = settings.cell_widths * width
-    want = None
-    if bits is not None:
-        want = total_bits(PayloadFormat(bits=bits, check=check, ecc_symbols=ecc_symbols))
+    hinted = None if bits is None else PayloadFormat(bits=bits, check=check, ecc_symbols=ecc_symbols)
+    want = None if hinted is None else total_bits(hinted)
     logs = np.log(np.maximum(runs.lengths, 1e-6))
     above = standing_out_rows(logs, runs.offsets, settings.local_runs)
 
@@ -622,13 +621,13 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
         return groups
 
     groups = collect(want)
-    if want is not None and not PayloadFormat(bits, check, ecc_symbols).is_raw and settings.ledges:
+    plain_sites = len({g[1] for g in groups.get(want, [])})
+    if hinted is not None and not hinted.is_raw and settings.ledges and plain_sites < settings.min_sites:
         # a face parallel to the layers (a step's top) widens the layer it shows into a false
         # marker; where too few sites read the hinted length, a pair may hold one (the check
         # bits vouch for what it reads)
         past = collect(want, settings.ledges)
-        plain_sites, past_sites = (len({g[1] for g in got.get(want, [])}) for got in (groups, past))
-        if plain_sites < settings.min_sites and past_sites > plain_sites:
+        if len({g[1] for g in past.get(want, [])}) > plain_sites:
             groups = past
     if bits is None and groups:
         # the lengths proposed between consecutive markers, re-read with the markers matched

@@ -8,7 +8,7 @@ Grey images (no chroma) are clustered on lightness after removing the slow shadi
 
 from __future__ import annotations
 
-import contextlib
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -51,22 +51,19 @@ DARK_BACKGROUND = 48
 """A border colour whose brightest channel is below this (levels) is dark: the flood is gated there."""
 
 
-_BLAS = None  # threadpoolctl's controller of the BLAS threads once asked for; False without it
+@functools.cache
+def _blas():
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
 
 
 def _one_blas_thread():
-    """A context in which BLAS runs on one thread (threadpoolctl; no change without it). Its
-    threads gain nothing on products as small as the table's ramp and, on a busy machine,
-    wait for each other many times longer than the product takes (each output element is
-    summed by one thread either way: the same numbers)."""
-    global _BLAS
-    if _BLAS is None:
-        try:
-            from threadpoolctl import ThreadpoolController
-            _BLAS = ThreadpoolController()
-        except ImportError:
-            _BLAS = False
-    return _BLAS.limit(limits=1, user_api="blas") if _BLAS else contextlib.nullcontext()
+    """A context in which BLAS runs on one thread. Its threads gain nothing on products as
+    small as the table's ramp and, on a busy machine, wait for each other many times longer
+    than the product takes (each output element is summed by one thread either way: the
+    same numbers)."""
+    return _blas().limit(limits=1, user_api="blas")
 
 
 def _border(image: np.ndarray) -> np.ndarray:
