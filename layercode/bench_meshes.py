@@ -3,11 +3,12 @@
 
 Each mesh is printed along its longest axis with 3 copies of a 24-bit ID + CRC-8 (as the
 paper's virtual evaluation does), rendered from views sampled on the sphere without the poles,
-and decoded five times: without a length hint, with the plan's format (`layercode decode
---plan`), as a photo — composited on a grey table with sensor noise, saved as a JPEG
-(quality 90, 4:2:0 chroma, as phones save) and read back from the file without a hint — on an
-evenly lit table and on one lit unevenly (:func:`uneven_table`), and shrunk to a quarter of
-its size (:data:`FARTHER`), as if photographed from farther away.
+and decoded in each of the :data:`READINGS`: without a length hint; with the plan's format
+(`layercode decode --plan`); as a photo — composited on a grey table with sensor noise, saved
+as a JPEG (quality 90, 4:2:0 chroma, as phones save) and read back from the file without a
+hint — on an evenly lit table, on one lit unevenly (:func:`uneven_table`), and out of focus
+(:data:`DEFOCUS`); with the camera rolled about its axis (:data:`ROLL`); and shrunk to a
+quarter of its size (:data:`FARTHER`), as if photographed from farther away.
 Prints images read, misread (a confident wrong answer), refused, and times.
 """
 
@@ -56,10 +57,8 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
     from layercode.payload import PayloadFormat
     from layercode.plan import make_plan
 
-    tally, planned = Tally(f"meshes {size}², no hint"), Tally(f"meshes {size}², with plan")
-    photos = Tally(f"meshes {size}², JPEG photo")
-    uneven = Tally(f"meshes {size}², uneven table")
-    farther = Tally(f"meshes {size}² at 1/{FARTHER} ({size // FARTHER}²)")
+    tallies = {how: Tally(f"meshes {size}², {how}") for how in READINGS}
+    tallies["farther"].name = f"meshes {size}² at 1/{FARTHER} ({size // FARTHER}²)"
     skipped = 0
     rng = random.Random(seed)
     fmt = PayloadFormat(bits=24, check="crc8")
@@ -74,20 +73,22 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
             skipped += 1
             continue
         for view in views(per_mesh, rng):
-            read_view(tally, mesh, plan, code, view, size, reader, path.name if verbose else None, planned, photos,
-                      uneven, farther)
-    return tally, planned, photos, uneven, farther, skipped
+            read_view(tallies, mesh, plan, code, view, size, reader, path.name if verbose else None)
+    return tallies, skipped
 
 
-def read_view(tally, mesh, plan, code: int, view, size: int, reader: str, label: str | None = None,
-              planned=None, photos=None, uneven=None, farther=None) -> None:
+READINGS = ("no hint", "with the plan", "JPEG photo", "uneven table", "out of focus", "camera rolled", "farther")
+"""How :func:`read_view` reads each render, in order."""
+
+
+def read_view(tallies: dict, mesh, plan, code: int, view, size: int, reader: str, label: str | None = None) -> None:
     """Render ``mesh`` tagged by ``plan`` from ``view`` (azimuth, elevation °) at ``size``²,
-    read it with ``reader`` without a length hint and add the outcome to ``tally`` (given
-    ``planned``, read it with the plan's format and add that outcome there; given ``photos``
-    and ``uneven``, read it as a JPEG photo, :func:`jpeg_photo`, on an even grey table and on
-    :func:`uneven_table`, and add those there; given ``farther``, read it shrunk to
-    1/:data:`FARTHER` of its size, as from that many times farther away); ``label``: print
-    the outcomes so."""
+    read it with ``reader`` in each of the :data:`READINGS` that ``tallies`` (reading → Tally)
+    holds, and add the outcomes there: "no hint" the render itself; "with the plan" with the
+    plan's format; "JPEG photo", "uneven table" and "out of focus" as :func:`jpeg_photo` on an
+    even grey table, on :func:`uneven_table` and blurred by :data:`DEFOCUS`; "camera rolled"
+    turned by :data:`ROLL`; "farther" shrunk to 1/:data:`FARTHER` of its size. ``label``:
+    print the outcomes so."""
     import cv2
 
     from layercode.decode import photo_from_array
@@ -95,20 +96,33 @@ def read_view(tally, mesh, plan, code: int, view, size: int, reader: str, label:
     from layercode.render import render_plan
 
     rgba = render_plan(mesh, plan, view=view, size=size)
-    photo = photo_from_array(rgba)
-    photos_of = {"JPEG photo": lambda: jpeg_photo(rgba, (128, 128, 136)),
-                 "uneven table": lambda: jpeg_photo(rgba, uneven_table(rgba.shape[:2])),
-                 "farther": lambda: photo_from_array(cv2.resize(rgba, (size // FARTHER, size // FARTHER),
-                                                                interpolation=cv2.INTER_AREA))}
-    for into, options, how in ((tally, {}, "no hint"), (planned, plan.decode_options(), "with the plan"),
-                               (photos, {}, "JPEG photo"), (uneven, {}, "uneven table"), (farther, {}, "farther")):
-        if into is None:
+    photo_of = {"no hint": lambda: photo_from_array(rgba),
+                "with the plan": lambda: photo_from_array(rgba),
+                "JPEG photo": lambda: jpeg_photo(rgba, (128, 128, 136)),
+                "uneven table": lambda: jpeg_photo(rgba, uneven_table(rgba.shape[:2])),
+                "out of focus": lambda: jpeg_photo(rgba, (128, 128, 136), blur=DEFOCUS * size / 2048),
+                "camera rolled": lambda: photo_from_array(rolled(rgba, ROLL)),
+                "farther": lambda: photo_from_array(cv2.resize(rgba, (size // FARTHER, size // FARTHER),
+                                                               interpolation=cv2.INTER_AREA))}
+    for how in READINGS:
+        if how not in tallies:
             continue
-        result = read_tag(photos_of[how]() if how in photos_of else photo, reader, **options)
-        into.add(result.found, result.id == code, result.seconds)
+        options = plan.decode_options() if how == "with the plan" else {}
+        result = read_tag(photo_of[how](), reader, **options)
+        tallies[how].add(result.found, result.id == code, result.seconds)
         if label is not None:
             print(f"  {label} view {view[0]:.0f},{view[1]:.0f} ({how}): "
                   f"{'refused: ' + result.reason if not result.found else result.id}", file=sys.stderr)
+
+
+def rolled(rgba, degrees: float):
+    """``rgba`` (H×W×4 uint8) turned by ``degrees`` about its centre, as a camera rolled about
+    its axis; the corners it uncovers are transparent."""
+    import cv2
+
+    h, w = rgba.shape[:2]
+    turn = cv2.getRotationMatrix2D((w / 2, h / 2), degrees, 1.0)
+    return cv2.warpAffine(rgba, turn, (w, h), flags=cv2.INTER_LINEAR, borderValue=(0, 0, 0, 0))
 
 
 def uneven_table(shape: tuple[int, int], low: float = 100.0, high: float = 160.0, vignette: float = 0.25):
@@ -121,11 +135,12 @@ def uneven_table(shape: tuple[int, int], low: float = 100.0, high: float = 160.0
     return np.stack([level, level, level * np.float32(1.05)], -1)
 
 
-def jpeg_photo(rgba, background=(128, 128, 136), noise: float = 2.0, quality: int = 90):
+def jpeg_photo(rgba, background=(128, 128, 136), noise: float = 2.0, quality: int = 90, blur: float = 0.0):
     """The render ``rgba`` (H×W×4 uint8) as a photo: composited on ``background`` (an sRGB
-    colour, or a table image H×W×3, e.g. :func:`uneven_table`) with Gaussian sensor noise
-    (8-bit levels), saved as a JPEG with 4:2:0 chroma and read back by ``read_photo`` (no
-    alpha; the decoder finds the object against the background)."""
+    colour, or a table image H×W×3, e.g. :func:`uneven_table`), blurred by a Gaussian of
+    ``blur`` px (a lens out of focus), with Gaussian sensor noise (8-bit levels), saved as a
+    JPEG with 4:2:0 chroma and read back by ``read_photo`` (no alpha; the decoder finds the
+    object against the background)."""
     import os
     import tempfile
 
@@ -135,6 +150,10 @@ def jpeg_photo(rgba, background=(128, 128, 136), noise: float = 2.0, quality: in
 
     cover = rgba[..., 3:4].astype(np.float32) / 255
     rgb = rgba[..., :3] * cover + np.float32(background) * (1 - cover)
+    if blur > 0:
+        import cv2
+
+        rgb = cv2.GaussianBlur(rgb, (0, 0), blur)
     rgb += np.random.default_rng(0).normal(0, noise, rgb.shape).astype(np.float32)
     handle, path = tempfile.mkstemp(suffix=".jpg")
     os.close(handle)
@@ -144,6 +163,13 @@ def jpeg_photo(rgba, background=(128, 128, 136), noise: float = 2.0, quality: in
     finally:
         os.unlink(path)
 
+
+DEFOCUS = 2.0
+"""Sigma (px at 2048², scaled with the size) of the blur of the "out of focus" reading: the
+stripes' edges spread over about 5 px, as a phone focused a little behind the part."""
+
+ROLL = 30.0
+"""Degrees the "camera rolled" reading turns the render: the layers run aslant in the frame."""
 
 FARTHER = 4
 """The renders are read a fifth time shrunk by this factor (area mean): the part as small in
@@ -165,7 +191,7 @@ def run_shapes(size: int = 768, verbose: bool = False, reader: str = "both"):
         plan = make_plan(float(mesh.bounds[1][2] - mesh.bounds[0][2]), code, copies=2)
         tally = Tally(f"{shape} {size}²")
         for view in SHAPE_VIEWS:
-            read_view(tally, mesh, plan, code, view, size, reader, shape if verbose else None)
+            read_view({"no hint": tally}, mesh, plan, code, view, size, reader, shape if verbose else None)
         tallies.append(tally)
     return tallies
 
@@ -183,13 +209,9 @@ def main(argv=None) -> int:
     if not DATA.is_dir():
         print(f"meshes: skipped, shared data absent ({DATA})")
         return 0
-    tally, planned, photos, uneven, farther, skipped = run(args.limit, args.views, args.size,
-                                                           verbose=args.verbose, reader=args.reader)
-    print(tally.line() + (f" ({skipped} meshes too small for the tag)" if skipped else ""))
-    print(planned.line())
-    print(photos.line())
-    print(uneven.line())
-    print(farther.line())
+    tallies, skipped = run(args.limit, args.views, args.size, verbose=args.verbose, reader=args.reader)
+    for how, tally in tallies.items():
+        print(tally.line() + (f" ({skipped} meshes too small for the tag)" if skipped and how == "no hint" else ""))
     return 0
 
 

@@ -2,8 +2,14 @@
 
 Layout, most significant bit first: ``<id bits> <CRC bits> <Reed–Solomon parity>``.
 
-- ``check`` is a CRC over the ID bits: ``crc4`` (poly 0x3, ITU), ``crc8`` (poly 0x07, ATM) or
-  ``crc16`` (poly 0x1021, CCITT), initial value 0, no reflection.
+- ``check`` is a CRC over the ID bits, MSB first, no reflection, initial value 0 and its
+  result inverted in part (``xorout``): ``crc8`` is CRC-8/I-432-1 (ITU I.432.1, the ATM header
+  check: poly 0x07, xorout 0x55), ``crc16`` CRC-16/GSM (poly 0x1021, xorout 0xFFFF), ``crc4``
+  poly 0x3 with xorout 0xF. Without the xorout a string cut short by k zero bits (a reader
+  that lost the last layers) would still pass, as would one lengthened by zeros: the cut
+  string of a CRC codeword ending in k zeros is a codeword, so a string cut by k bits would
+  pass one time in 2^k instead of 2^width. The initial value 0 keeps leading zeros harmless:
+  an ID read with fewer leading zero bits is the same ID.
 - ``ecc_symbols`` adds that many Reed–Solomon parity symbols over GF(16) (4-bit symbols,
   primitive polynomial x^4 + x + 1). The message (ID + CRC) is split into 4-bit symbols from
   the most significant end, left-padded with zero bits; ``ecc_symbols = 2t`` corrects ``t``
@@ -17,7 +23,7 @@ from dataclasses import dataclass
 
 from layercode.errors import LayerCodeError
 
-CRC_POLYS = {"crc4": (4, 0x3), "crc8": (8, 0x07), "crc16": (16, 0x1021)}
+CRC_POLYS = {"crc4": (4, 0x3, 0xF), "crc8": (8, 0x07, 0x55), "crc16": (16, 0x1021, 0xFFFF)}  # width, poly, xorout
 CHECKS = ("none", *CRC_POLYS)
 MAX_ID_BITS = 128  # far beyond what fits on a part; keeps typos like --bits 240000 cheap
 
@@ -88,7 +94,7 @@ def total_bits(fmt: PayloadFormat) -> int:
 
 def crc(value: int, nbits: int, check: str) -> int:
     """CRC of the ``nbits``-bit number ``value`` (MSB first)."""
-    width, poly = CRC_POLYS[check]
+    width, poly, xorout = CRC_POLYS[check]
     top = 1 << (width - 1)
     mask = (1 << width) - 1
     reg = 0
@@ -98,7 +104,7 @@ def crc(value: int, nbits: int, check: str) -> int:
         reg = (reg << 1) & mask
         if feedback:
             reg ^= poly
-    return reg
+    return reg ^ xorout
 
 
 def _to_bits(value: int, width: int) -> str:
@@ -109,7 +115,7 @@ def encode_payload(value: int, fmt: PayloadFormat = PayloadFormat()) -> str:
     """The framed bit string (MSB first) of ``value``."""
     if not isinstance(value, int) or value < 0:
         raise LayerCodeError(f"the ID must be a non-negative integer (got {value!r})", "e.g. --id 1234")
-    if value == 0:  # zeros in every format: the CRCs start from 0, and RS parity of zeros is zeros
+    if value == 0:  # zeros in the raw layout and with RS parity alone; a CRC does not vouch for an empty ID
         raise LayerCodeError("ID 0 frames to bits of 0 only: coding layers all of one thickness, "
                              "which a print without a tag shows too", "use an ID of 1 or more")
     if value >= 1 << fmt.bits:
@@ -131,8 +137,8 @@ def decode_payload(bits: str, fmt: PayloadFormat = PayloadFormat()) -> PayloadRe
     """Read an ID back; corrects symbol errors when the format carries Reed–Solomon parity.
 
     A string without a 1 — coding layers all of one thickness, as a print without a tag
-    shows — is no ID (``blank``, check "failed"): a CRC with initial value 0 and RS parity
-    pass it at every length, and no ID frames to it (:func:`encode_payload`).
+    shows — is no ID (``blank``, check "failed"): RS parity passes it at every length, and no
+    ID frames to it (:func:`encode_payload`).
     """
     if len(bits) != total_bits(fmt) or any(c not in "01" for c in bits):
         raise LayerCodeError(
@@ -165,7 +171,7 @@ def decode_payload(bits: str, fmt: PayloadFormat = PayloadFormat()) -> PayloadRe
 
 def formats_for_length(length: int, check: str = "crc8", ecc_symbols: int = 0) -> PayloadFormat | None:
     """The format with the given check and parity whose framed length is ``length``, if any."""
-    id_bits = length - CRC_POLYS.get(check, (0, 0))[0] - 4 * ecc_symbols
+    id_bits = length - (CRC_POLYS[check][0] if check in CRC_POLYS else 0) - 4 * ecc_symbols
     if id_bits < 1:
         return None
     try:

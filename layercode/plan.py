@@ -19,7 +19,7 @@ from layercode.errors import LayerCodeError
 from layercode.payload import PayloadFormat, encode_payload
 
 FORMAT = "layercode-plan"
-VERSION = 1
+VERSION = 2  # 2: the CRCs invert part of their result (layercode.payload)
 AXES = ("x", "y", "z")
 COLORS = ("black", "white")
 GRID_TOL = 1e-6  # mm

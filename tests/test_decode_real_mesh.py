@@ -28,25 +28,6 @@ def _render(name: str, code: int, view: tuple[float, float]):
     return photo_from_array(render.render_plan(mesh, plan, view=view, size=2048))
 
 
-def test_a_checked_vote_read_exactly_at_many_sites_needs_only_a_majority():
-    """A spool-holder base with many holes (a view of `python -m layercode.bench_meshes`): the
-    profile reader's vote passes CRC-8 and 9 sites read it exactly, but one bit is contested
-    (the weakest bit's majority is 0.56, under the 0.6 asked of raw bits). With passing check
-    bits and ≥ 6 exact sites a strict majority is enough."""
-    from dataclasses import replace
-
-    from layercode.decode.scan import ScanSettings, scan_decode
-
-    photo = _render("VoronDesign__Voron-Trident__STLs__spool_holder__spool_holder_base.ply.gz", 10000005,
-                    (42.40520570821261, -45.35626189892528))
-    stages: dict = {}
-    result = scan_decode(photo, stages=stages)
-    assert result is not None, stages.get("reason")
-    assert result.id == 10000005 and result.check == "ok" and result.exact >= 6
-    strict = scan_decode(photo, settings=replace(ScanSettings(), checked_agreement=0.6))
-    assert strict is None  # the rule is what reads it
-
-
 def test_a_material_close_to_the_background_keeps_its_layers():
     """The Voron test cube as a JPEG photo on a grey table: its lit blue-grey layers lie
     11–30 levels from the background, under half the Otsu cut (20), which dropped the front

@@ -83,7 +83,8 @@ def test_finds_the_length_and_reads_reversed_order():
 
 def test_reads_m3_without_being_told():
     units = codec.encode_units(BITS, M=3.0, N=5.0)
-    rgb, alpha = stripes(units, h=4.0, angle_deg=-25.0, copies=2)
+    span = layer_edges(units, 4.0, 2)[-1]  # both copies within the disk (0.92 of the size), whatever the code
+    rgb, alpha = stripes(units, h=4.0, angle_deg=-25.0, copies=2, size=int(span / 0.8))
     res = scan_decode(rgb, alpha, bits=8, N=5.0)
     assert res is not None and res.id == ID
     assert abs(res.M - 3.0) < 0.4
@@ -112,6 +113,40 @@ def test_marker_pairs_through_a_marker():
     assert list(zip(i, j)) == []
     _, i, j = scan.marker_pairs_rows(above, offsets, log_m, log_n, data_bits=29, through=1)
     assert list(zip(i, j)) == [(0, 33), (20, 53)]
+
+
+def test_a_checked_vote_read_exactly_at_many_sites_needs_only_a_majority():
+    """The upper 55 % of the disk printed right, the rest with one thick layer printed thin:
+    the vote passes CRC-8 and 6 sites read it exactly, but two bits are contested (their
+    majority under the 0.6 asked of raw bits). With passing check bits and ≥ 6 exact sites a
+    strict majority is enough."""
+    from dataclasses import replace
+
+    units = list(codec.encode_units(BITS))
+    misprinted = units[:10] + [1.0] + units[11:]
+    assert units[10] == 2.0
+    right, alpha = stripes(units)
+    wrong, _ = stripes(misprinted)
+    rgb = right.copy()
+    rgb[int(0.55 * len(rgb)):] = wrong[int(0.55 * len(rgb)):]
+    stages: dict = {}
+    result = scan_decode(rgb, alpha, stages=stages)
+    assert result is not None, stages.get("reason")
+    assert result.id == ID and result.check == "ok" and result.exact >= 6 and 0.5 < stages["agreement"] < 0.6
+    assert scan_decode(rgb, alpha, settings=replace(scan.ScanSettings(), checked_agreement=0.6)) is None
+
+
+def test_a_thick_layer_is_no_marker_with_m3():
+    """With M = 3 and N = 5 a marker stands out from a thick layer by log 5/3 only: the
+    hinted pairs' looser cut comes off that step, not off log M, which would take two thick
+    layers 20 runs apart for a string's markers."""
+    log_m, log_n = math.log(3.0), math.log(5.0)
+    above = np.zeros(50)
+    above[[0, 20]] = log_n
+    above[[25, 45]] = log_m
+    assert scan.marker_pairs(above, log_m, log_n, data_bits=16) == [(0, 20)]
+    above[[25, 45]] = (log_m + log_n) / 2 - 0.1 * math.log(5 / 3)  # markers measured a little thin: paired
+    assert scan.marker_pairs(above, log_m, log_n, data_bits=16) == [(0, 20), (25, 45)]
 
 
 def test_refuses_stripes_without_markers():
@@ -149,7 +184,10 @@ def test_run_lengths_subpixel_and_speckle():
 def test_mixture_and_strings_on_exact_runs():
     units = codec.encode_units(BITS)
     rng = np.random.default_rng(0)
-    seq = np.array(units + units[1:]) * 6 * np.exp(rng.normal(0, 0.03, 2 * len(units) - 1))
+    # two copies and the next one's first layers, as the pattern repeats along the print: a
+    # profile ending right at a marker after thick layers sees only thick ones around it
+    runs = units + units[1:] + units[1:4]
+    seq = np.array(runs) * 6 * np.exp(rng.normal(0, 0.03, len(runs)))
     ratios = np.abs(np.diff(np.log(np.tile(seq, 5))))
     log_m = fit_log_m(ratios, math.log(4))
     assert log_m is not None and abs(log_m - math.log(2)) < 0.1
@@ -400,7 +438,7 @@ def reference_marker_pairs(above, log_m, log_n, data_bits=None, loose=0.25):
     if data_bits is None:
         at = np.nonzero(marker)[0]
         return [(int(i), int(j)) for i, j in zip(at[:-1], at[1:]) if j - i >= 6]
-    near = np.nonzero(above >= cut - loose * log_m)[0]
+    near = np.nonzero(above >= cut - loose * min(log_m, log_n - log_m))[0]
     gap = data_bits + 4
     ok = np.zeros(n + gap + 1, bool)
     ok[near] = True

@@ -76,7 +76,7 @@ def read_two_color_3mf(path):
         expected_first = last + 1
         meta = {m.get("key"): m.get("value") for m in volume.iter("metadata")}
         extruders.append(int(meta["extruder"]))
-        volumes.append(trimesh.Trimesh(vertices, triangles[first:last + 1], process=True))
+        volumes.append(trimesh.Trimesh(vertices, triangles[first:last + 1], process=False))  # the file's own topology
     assert expected_first == len(triangles)
     return volumes, extruders
 

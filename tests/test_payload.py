@@ -36,9 +36,9 @@ def test_raw_is_the_authors_layout():
 
 @given(formats())
 def test_id_0_and_strings_without_a_1_are_no_tag(fmt):
-    """ID 0 frames to zeros in every format (a CRC with initial value 0 and RS parity of zeros
-    are zeros): coding layers of one thickness, as an untagged print shows. It is refused
-    when encoding, and a string of zeros decodes to no ID."""
+    """ID 0 frames to zeros in the raw layout and with RS parity alone: coding layers of one
+    thickness, as an untagged print shows. It is refused when encoding in every format, and a
+    string of zeros decodes to no ID."""
     with pytest.raises(LayerCodeError, match="ID of 1 or more"):
         encode_payload(0, fmt)
     result = decode_payload("0" * total_bits(fmt), fmt)
@@ -54,9 +54,26 @@ def test_a_word_corrected_to_zeros_is_no_tag():
 
 
 def test_known_crc_values():
-    # CRC-8/ATM (poly 0x07, init 0) of the byte 0x31 ('1') is 0x97; CRC-16/XMODEM of '1' is 0x2672
-    assert crc(0x31, 8, "crc8") == 0x97
-    assert crc(0x31, 8, "crc16") == 0x2672
+    """The catalogued check values (CRC of the ASCII bytes "123456789"): CRC-8/I-432-1 0xA1,
+    CRC-16/GSM 0xCE3C."""
+    check = int.from_bytes(b"123456789", "big")
+    assert crc(check, 72, "crc8") == 0xA1
+    assert crc(check, 72, "crc16") == 0xCE3C
+
+
+@given(st.sampled_from(["crc4", "crc8", "crc16"]), st.integers(min_value=4, max_value=40), st.data())
+def test_a_string_cut_short_or_lengthened_by_zeros_fails_the_check(check, bits, data):
+    """A reader that loses the last k bits of a string (or reads k more zero bits) frames it at
+    another length: for k up to 3 (crc4), 6 (crc8) or 11 (crc16) the CRC refuses it, whatever
+    the ID (beyond, a cut string passes about as often as a random one). Without the xorout
+    the cut string of a codeword ending in k zeros is a codeword: one in 2^k would pass."""
+    fmt = PayloadFormat(bits=bits, check=check)
+    value = data.draw(st.integers(min_value=1, max_value=(1 << bits) - 1))
+    sure = {"crc4": 3, "crc8": 6, "crc16": 11}[check]
+    k = data.draw(st.integers(min_value=1, max_value=min(sure, bits - 1)))
+    framed = encode_payload(value, fmt)
+    for other in (framed[:-k], framed + "0" * k):
+        assert decode_payload(other, formats_for_length(len(other), check)).check == "failed"
 
 
 @given(st.integers(min_value=1, max_value=(1 << 24) - 1), st.integers(min_value=0, max_value=31))

@@ -95,7 +95,8 @@ def test_json_round_trip(tmp_path):
 @pytest.mark.parametrize("text, message", [
     ("{", "not valid JSON"),
     ('{"format": "other"}', "not a LayerCode plan"),
-    ('{"format": "layercode-plan", "version": 1}', "incomplete"),
+    ('{"format": "layercode-plan", "version": 2}', "incomplete"),
+    ('{"format": "layercode-plan", "version": 1}', "version 1 is not supported"),  # made before the CRCs' xorout
 ])
 def test_bad_plan_files(tmp_path, text, message):
     path = tmp_path / "p.json"

@@ -45,7 +45,7 @@ from layercode.decode.segment import object_mask
 from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
 __all__ = ["ScanSettings", "ScanResult", "Colours", "chromaticity", "fit_colours", "label_changes", "object_mask",
-           "stripe_width", "stripe_value", "fit_log_m", "two_levels", "standing_out_rows", "standing_out",
+           "stripe_runs", "stripe_width", "stripe_value", "fit_log_m", "two_levels", "standing_out_rows", "standing_out",
            "marker_pairs_rows", "marker_pairs", "fit_levels", "read_levels", "bits_of_levels", "strings_in_runs",
            "vote", "scan_decode"]
 
@@ -57,6 +57,7 @@ class ScanSettings:
     probe_side_px: int = 512        # long side of the first look (colours, stripe width, box)
     target_width_px: float = 6.0   # median stripe width wanted at the working scale
     max_upscale: float = 4.0
+    min_thin_px: float = 3.0       # the narrowest quarter of the stripes at least this wide at the working scale
     min_stripe_px: float = 1.2     # narrower stripes at full resolution: refuse
     min_separation: float = 2.0    # colour clusters closer than this (pooled σ): refuse
     luma_widths: float = 3.0       # stripes narrower than this many chroma samples of a subsampled JPEG: read its luma
@@ -71,7 +72,7 @@ class ScanSettings:
                                    # each side its own level fit (0: off)
     min_part: int = 6              # the parts must have at least this many layers
     min_step: float = 1.0          # and their thin levels differ at the jump by this × log M
-    loose: float = 0.25            # with a length hint: marker pairs stand out by cut − this × log M
+    loose: float = 0.25            # with a length hint: marker pairs stand out by cut − this × min(log M, log N/M)
     ledges: int = 1                # with a length hint and check bits: markers a pair may hold between them
                                    # where too few sites read it without (a step's top face widens its layer)
     local_runs: int = 4            # the thin-layer level is taken within ± this many runs
@@ -231,10 +232,10 @@ def label_changes(colours: Colours, rgb: np.ndarray, mask: np.ndarray) -> int:
                + np.count_nonzero((white[1:] != white[:-1]) & mask[1:] & mask[:-1]))
 
 
-def stripe_width(labels: np.ndarray) -> float:
-    """Median length (px) of the runs of one colour along rows and columns that are bounded
-    by the other colour on both sides (``labels``: 0 unused, 1, 2); NaN with fewer than 20.
-    Counting runs, not pixels, keeps stripe-less faces from inflating the width."""
+def stripe_runs(labels: np.ndarray) -> np.ndarray:
+    """Lengths (px) of the runs of one colour along rows and columns that are bounded by the
+    other colour on both sides (``labels``: 0 unused, 1, 2). Counting runs, not pixels,
+    keeps stripe-less faces from inflating the widths."""
     runs = []
     for grid in (labels, labels.T):
         flat = np.concatenate([grid, np.zeros((grid.shape[0], 1), grid.dtype)], 1).ravel()
@@ -246,7 +247,12 @@ def stripe_width(labels: np.ndarray) -> float:
         after = np.concatenate([value[1:], [0]])
         ok = (value > 0) & (before > 0) & (after > 0) & (before != value) & (after != value)
         runs.append(lengths[ok])
-    runs = np.concatenate(runs)
+    return np.concatenate(runs)
+
+
+def stripe_width(labels: np.ndarray) -> float:
+    """Median of :func:`stripe_runs` (px); NaN with fewer than 20 runs."""
+    runs = stripe_runs(labels)
     return float(np.median(runs)) if len(runs) >= 20 else float("nan")
 
 
@@ -273,10 +279,10 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     if colours.separation < settings.min_separation:
         return "the object does not show two distinct colours"
     labels = np.where(mask, np.where(colours.value(rgb) > 0.5, segment.WHITE, segment.BLACK), 0).astype(np.uint8)
-    width = stripe_width(labels)
-    if not math.isfinite(width):
+    runs = stripe_runs(labels)
+    if len(runs) < 20:
         return "no stripes on the object"
-    width_full = width / probe
+    width_full, thin_full = (float(w) / probe for w in np.percentile(runs, [50, 25]))  # (25: the thin layers)
     stages["layer_width_px"] = round(width_full, 2)
     if width_full < settings.min_stripe_px:
         return f"stripes are {width_full:.1f} px wide: too fine to read"
@@ -284,7 +290,9 @@ def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
     pad = 8
     x0, y0 = max(0, int(xs[0] / probe) - pad), max(0, int(ys[0] / probe) - pad)
     x1, y1 = min(w0, int((xs[1] + 1) / probe) + pad), min(h0, int((ys[1] + 1) / probe) + pad)
-    scale = min(settings.max_upscale, settings.target_width_px / width_full)
+    # where most layers are thick (M = 3, or a code of many thick layers) the median is a thick
+    # layer's width, and the thin ones must not shrink below min_thin_px
+    scale = min(settings.max_upscale, max(settings.target_width_px / width_full, settings.min_thin_px / thin_full))
     crop = photo.resized((x0, y0, x1, y1), scale, "linear")
     alpha = None if photo.alpha is None else crop[..., 3].astype(np.float32) / 255
     rgb = rgb_part(crop)
@@ -362,7 +370,8 @@ def marker_pairs(above: np.ndarray, log_m: float, log_n: float, data_bits: int |
     A marker is a run thicker than √(M·N) × the local thin-layer level; without a hint every
     two consecutive markers at least 6 runs apart bound a string. With ``data_bits`` (the
     framed length) the markers are matched in pairs exactly ``data_bits`` + 4 runs apart,
-    both ends at least ``cut − loose·log M`` above the level and no marker between them.
+    both ends at least ``cut − loose·min(log M, log N/M)`` above the level and no marker
+    between them.
     One row of :func:`marker_pairs_rows`.
     """
     _, i, j = marker_pairs_rows(above, np.array([0, len(above)], np.int64), log_m, log_n, data_bits, loose)
@@ -415,7 +424,9 @@ def marker_pairs_rows(above: np.ndarray, offsets: np.ndarray, log_m: float, log_
         ok = (row[at[1:]] == row[at[:-1]]) & (at[1:] - at[:-1] >= 6)
         i, j = at[:-1][ok], at[1:][ok]
     else:
-        near = (above >= cut - loose * log_m) & fits
+        # (loose: a share of the smaller step, thin → thick or thick → marker: with M = 3 and
+        # N = 5 a share of log M would let a thick layer pass for a marker)
+        near = (above >= cut - loose * min(log_m, log_n - log_m)) & fits
         gap = data_bits + 4
         strong = np.cumsum(marker)
         i = np.nonzero(near)[0]

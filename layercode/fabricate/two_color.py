@@ -42,11 +42,15 @@ def to_manifold(mesh):
 
 
 def from_manifold(solid):
+    """``solid`` as a ``trimesh.Trimesh`` with manifold3d's own vertices: where a body touches
+    itself along an edge (a coding-layer boundary level with a ledge of the part) it keeps two
+    vertices at one point, and merging them would leave edges of four triangles, which 3MF
+    does not allow."""
     import trimesh
 
     result = solid.to_mesh()
     return trimesh.Trimesh(vertices=np.asarray(result.vert_properties, dtype=float)[:, :3],
-                           faces=np.asarray(result.tri_verts, dtype=np.int64), process=True)
+                           faces=np.asarray(result.tri_verts, dtype=np.int64), process=False)
 
 
 def layer_boxes(plan, color: str, xy_low, xy_high, margin: float = 1.0):
