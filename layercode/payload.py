@@ -14,6 +14,8 @@ Layout, most significant bit first: ``<id bits> <CRC bits> <Reed–Solomon parit
   primitive polynomial x^4 + x + 1). The message (ID + CRC) is split into 4-bit symbols from
   the most significant end, left-padded with zero bits; ``ecc_symbols = 2t`` corrects ``t``
   symbol errors. At most 15 symbols (60 bits) per codeword.
+  RS parity is linear too: without a CRC a word cut by a zero symbol (4 bits) still passes,
+  so keep a CRC with it (the default).
 - ``raw`` (``check="none"``, no ECC) is the authors' layout: the ID bits alone.
 """
 
@@ -23,8 +25,8 @@ from dataclasses import dataclass
 
 from layercode.errors import LayerCodeError
 
-CRC_POLYS = {"crc4": (4, 0x3, 0xF), "crc8": (8, 0x07, 0x55), "crc16": (16, 0x1021, 0xFFFF)}  # width, poly, xorout
-CHECKS = ("none", *CRC_POLYS)
+CRCS = {"crc4": (4, 0x3, 0xF), "crc8": (8, 0x07, 0x55), "crc16": (16, 0x1021, 0xFFFF)}  # width, poly, xorout
+CHECKS = ("none", *CRCS)
 MAX_ID_BITS = 128  # far beyond what fits on a part; keeps typos like --bits 240000 cheap
 
 
@@ -80,7 +82,7 @@ class PayloadResult:
 
 
 def crc_bits(fmt: PayloadFormat) -> int:
-    return CRC_POLYS[fmt.check][0] if fmt.check in CRC_POLYS else 0
+    return CRCS[fmt.check][0] if fmt.check in CRCS else 0
 
 
 def _message_symbols(fmt: PayloadFormat) -> int:
@@ -94,7 +96,7 @@ def total_bits(fmt: PayloadFormat) -> int:
 
 def crc(value: int, nbits: int, check: str) -> int:
     """CRC of the ``nbits``-bit number ``value`` (MSB first)."""
-    width, poly, xorout = CRC_POLYS[check]
+    width, poly, xorout = CRCS[check]
     top = 1 << (width - 1)
     mask = (1 << width) - 1
     reg = 0
@@ -171,7 +173,7 @@ def decode_payload(bits: str, fmt: PayloadFormat = PayloadFormat()) -> PayloadRe
 
 def formats_for_length(length: int, check: str = "crc8", ecc_symbols: int = 0) -> PayloadFormat | None:
     """The format with the given check and parity whose framed length is ``length``, if any."""
-    id_bits = length - (CRC_POLYS[check][0] if check in CRC_POLYS else 0) - 4 * ecc_symbols
+    id_bits = length - (CRCS[check][0] if check in CRCS else 0) - 4 * ecc_symbols
     if id_bits < 1:
         return None
     try:
