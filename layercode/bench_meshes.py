@@ -57,8 +57,8 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
     from layercode.payload import PayloadFormat
     from layercode.plan import make_plan
 
-    tallies = {how: Tally(f"meshes {size}², {how}") for how in READINGS}
-    tallies["farther"].name = f"meshes {size}² at 1/{FARTHER} ({size // FARTHER}²)"
+    tallies = {how: Tally(f"meshes {size}² at 1/{FARTHER} ({size // FARTHER}²)" if how == "farther"
+                          else f"meshes {size}², {how}") for how in READINGS}
     skipped = 0
     rng = random.Random(seed)
     fmt = PayloadFormat(bits=24, check="crc8")

@@ -136,6 +136,24 @@ def test_a_checked_vote_read_exactly_at_many_sites_needs_only_a_majority():
     assert scan_decode(rgb, alpha, settings=replace(scan.ScanSettings(), checked_agreement=0.6)) is None
 
 
+def test_thin_layers_keep_three_pixels_where_most_layers_are_thick():
+    """M = 3 stripes of a code with more thick layers than thin: the median stripe is a
+    thick one (12 px), and scaling it to 6 px would leave the thin layers 2 px wide; the
+    scale keeps the narrowest quarter at min_thin_px (3 px) instead."""
+    from dataclasses import replace
+
+    from layercode.decode.io import photo_from_array
+
+    units = codec.encode_units(BITS, M=3.0, N=5.0)
+    assert units.count(3.0) > units.count(1.0)
+    rgb, alpha = stripes(units, h=4.0, copies=2, size=500)
+    got = scan.stripe_value(photo_from_array(rgb, alpha))
+    plain = scan.stripe_value(photo_from_array(rgb, alpha), replace(scan.ScanSettings(), min_thin_px=0.0))
+    scale, median_scale = got[3], plain[3]
+    assert median_scale * 4.0 < 2.5  # the median's scale alone
+    assert scale * 4.0 >= 3.0 - 1e-9
+
+
 def test_a_thick_layer_is_no_marker_with_m3():
     """With M = 3 and N = 5 a marker stands out from a thick layer by log 5/3 only: the
     hinted pairs' looser cut comes off that step, not off log M, which would take two thick

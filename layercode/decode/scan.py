@@ -45,7 +45,7 @@ from layercode.decode.segment import object_mask
 from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
 __all__ = ["ScanSettings", "ScanResult", "Colours", "chromaticity", "fit_colours", "label_changes", "object_mask",
-           "stripe_runs", "stripe_width", "stripe_value", "fit_log_m", "two_levels", "standing_out_rows", "standing_out",
+           "stripe_runs", "stripe_value", "fit_log_m", "two_levels", "standing_out_rows", "standing_out",
            "marker_pairs_rows", "marker_pairs", "fit_levels", "read_levels", "bits_of_levels", "strings_in_runs",
            "vote", "scan_decode"]
 
@@ -248,12 +248,6 @@ def stripe_runs(labels: np.ndarray) -> np.ndarray:
         ok = (value > 0) & (before > 0) & (after > 0) & (before != value) & (after != value)
         runs.append(lengths[ok])
     return np.concatenate(runs)
-
-
-def stripe_width(labels: np.ndarray) -> float:
-    """Median of :func:`stripe_runs` (px); NaN with fewer than 20 runs."""
-    runs = stripe_runs(labels)
-    return float(np.median(runs)) if len(runs) >= 20 else float("nan")
 
 
 def stripe_value(photo: Photo, settings: ScanSettings = ScanSettings()):
