@@ -5,8 +5,8 @@ The limits that decide when a reader abstains (independent strings reading the v
 every bit's agreement and level margin) were chosen on all 1,517 of the authors' images. To
 see how much of their balance of reads and misreads is fitted to this set, each image is read
 once by each reader (raw 24 bits with the length hint, as :mod:`layercode.bench_decode`
-reads), every vote kept with its statistics; the chain of :func:`layercode.decode.readers.read_tag`
-is then replayed under other limits without decoding again. Limits are chosen on a random half
+reads), every vote kept with its statistics (and the profile reader's second, closer look where
+its first voted); the chain of :func:`layercode.decode.readers.read_tag` is then replayed under other limits without decoding again. Limits are chosen on a random half
 (most reads with misreads under ``--budget`` there) and scored on the other half; the current
 limits are scored on the same halves.
 
@@ -40,7 +40,8 @@ class Vote:
     """One image's readings: ``truth`` the code's 24 bits; ``scan_*`` the profile reader's vote
     (None where it stopped before voting; ``scan_found`` its own decision), ``graph_*`` the
     graph decoder's; ``graph_exact_of_scan``: the graph's start crossings that read the profile
-    reader's vote exactly (the agreeing rule)."""
+    reader's vote exactly (the agreeing rule); ``closer_*`` the profile reader's vote at its
+    closer working scale (read where its first look voted)."""
 
     name: str
     truth: str
@@ -60,6 +61,13 @@ class Vote:
     graph_orientation: float
     graph_share: float
     graph_exact_of_scan: int
+    closer_found: bool
+    closer_bits: str | None
+    closer_sites: int
+    closer_exact: int
+    closer_agreement: float
+    closer_margin: float
+    closer_share: float
 
 
 @dataclass(frozen=True)
@@ -89,9 +97,10 @@ def current_limits() -> Limits:
 
 
 def read_votes(photo, name: str, truth: str) -> Vote:
-    """Both readers' votes on ``photo`` (raw ``BITS`` bits, length hint)."""
+    """Both readers' votes on ``photo`` (raw ``BITS`` bits, length hint), and the profile
+    reader's closer look where its first voted."""
     from layercode.decode import decode_image
-    from layercode.decode.scan import scan_decode
+    from layercode.decode.scan import ScanSettings, scan_decode
 
     st: dict = {}
     scanned = scan_decode(photo, bits=BITS, check="none", stages=st)
@@ -99,11 +108,16 @@ def read_votes(photo, name: str, truth: str) -> Vote:
     g = graph.stages
     voted = st.get("voted")
     paths = (graph.detail or {}).get("paths") or []
+    closer: dict = {}
+    closer_found = voted and scan_decode(photo, bits=BITS, check="none", stages=closer,
+                                         settings=ScanSettings().looking_closer()) is not None
     return Vote(name, truth, scanned is not None, bool(st.get("untagged")), voted,
                 st.get("sites", 0), st.get("exact", 0), st.get("agreement", 0.0), st.get("margin", -1.0),
                 st.get("share", 0.0), graph.found, graph.bits or None, g.get("exact_starts", 0),
                 g.get("min_agreement", 0.0), g.get("min_margin", -1.0), g.get("orientation", 0.0),
-                g.get("share", 0.0), len({p.start for p in paths if voted and p.data_bits == voted}))
+                g.get("share", 0.0), len({p.start for p in paths if voted and p.data_bits == voted}),
+                bool(closer_found), closer.get("voted"), closer.get("sites", 0), closer.get("exact", 0),
+                closer.get("agreement", 0.0), closer.get("margin", -1.0), closer.get("share", 0.0))
 
 
 def load_votes(path: Path) -> list[Vote]:
@@ -114,7 +128,8 @@ def load_votes(path: Path) -> list[Vote]:
         with open(path) as handle:
             return [Vote(**json.loads(line)) for line in handle if line.strip()]
     except (OSError, ValueError, TypeError) as exc:
-        raise LayerCodeError(f"{path} holds no votes saved by --save ({exc})") from None
+        raise LayerCodeError(f"{path} holds no votes saved by --save of this version ({exc}): "
+                             f"record them again") from None
 
 
 def _blank(bits: str | None) -> bool:
@@ -127,23 +142,28 @@ def vote_arrays(votes: list[Vote]) -> dict:
     import numpy as np
 
     a = {k: np.array([getattr(v, k) for v in votes]) for k in Vote.__dataclass_fields__
-         if k not in ("name", "truth", "scan_bits", "graph_bits")}
+         if k not in ("name", "truth", "scan_bits", "graph_bits", "closer_bits")}
     a["scan_right"] = np.array([v.scan_bits == v.truth for v in votes])
     a["graph_right"] = np.array([v.graph_bits == v.truth for v in votes])
+    a["closer_right"] = np.array([v.closer_bits == v.truth for v in votes])
+    a["scan_looks_closer"] = np.array([bool(v.scan_bits) for v in votes])  # (a blank vote too)
     a["scan_voted"] = np.array([not _blank(v.scan_bits) for v in votes])
+    a["closer_voted"] = np.array([not _blank(v.closer_bits) for v in votes])
     a["graph_voted"] = np.array([not _blank(v.graph_bits) for v in votes])
     a["agree_bits"] = np.array([bool(v.scan_bits) and v.graph_bits == v.scan_bits for v in votes])
     return a
 
 
-def scan_accepts(a: dict, exact, agreement, margin):
+def scan_accepts(a: dict, exact, agreement, margin, look: str = "scan"):
     """:func:`layercode.decode.scan.scan_decode`'s rule for a raw payload of known length,
-    over the images (limits may be column arrays: one row per setting)."""
+    over the images (limits may be column arrays: one row per setting), on its first look
+    (``look`` "scan") or its closer one ("closer")."""
     from layercode.decode.scan import ScanSettings
 
     s = ScanSettings()
-    return (a["scan_voted"] & (a["scan_sites"] >= s.min_sites) & (a["scan_share"] >= s.min_share)
-            & (a["scan_exact"] >= exact) & (a["scan_agreement"] >= agreement) & (a["scan_margin"] >= margin))
+    return (a[f"{look}_voted"] & (a[f"{look}_sites"] >= s.min_sites) & (a[f"{look}_share"] >= s.min_share)
+            & (a[f"{look}_exact"] >= exact) & (a[f"{look}_agreement"] >= agreement)
+            & (a[f"{look}_margin"] >= margin))
 
 
 def graph_accepts(a: dict, exact, agreement, margin):
@@ -155,37 +175,43 @@ def graph_accepts(a: dict, exact, agreement, margin):
             & (a["graph_exact"] >= exact) & (a["graph_agreement"] >= agreement) & (a["graph_margin"] >= margin))
 
 
-def replay(a: dict, scan_ok, graph_ok):
+def replay(a: dict, scan_ok, graph_ok, closer_ok):
     """Where :func:`~layercode.decode.readers.read_tag`'s chain answers with the profile
-    reader's vote and where with the graph decoder's, given that the readers accept
-    ``scan_ok`` and ``graph_ok``: the profile reader; where it refuses (and saw stripes with
-    bit ratios) the graph decoder; where both refuse, the agreeing rule."""
+    reader's vote, where with the graph decoder's and where with the profile reader's closer
+    look, given that they accept ``scan_ok``, ``graph_ok`` and ``closer_ok``: the profile
+    reader; where it refuses (and saw stripes with bit ratios) the graph decoder; where both
+    refuse, the agreeing rule; and where that fails too, the closer look at a vote."""
     from layercode.decode.readers import AGREEING_MARGIN, AGREEING_STARTS
 
     agree = a["scan_voted"] & (a["scan_margin"] >= AGREEING_MARGIN) & (
         a["agree_bits"] | (a["graph_exact_of_scan"] >= AGREEING_STARTS))
     rest = ~scan_ok & ~a["untagged"]
-    return scan_ok | rest & ~graph_ok & agree, rest & graph_ok
+    by_scan = scan_ok | rest & ~graph_ok & agree
+    by_graph = rest & graph_ok
+    return by_scan, by_graph, rest & ~graph_ok & ~agree & a["scan_looks_closer"] & closer_ok
 
 
 def _accepted(a: dict, limits: Limits):
     return (scan_accepts(a, limits.scan_exact, limits.scan_agreement, limits.scan_margin),
-            graph_accepts(a, limits.graph_exact, limits.graph_agreement, limits.graph_margin))
+            graph_accepts(a, limits.graph_exact, limits.graph_agreement, limits.graph_margin),
+            scan_accepts(a, limits.scan_exact, limits.scan_agreement, limits.scan_margin, "closer"))
 
 
 def answers(votes: list[Vote], limits: Limits) -> list[str | None]:
     """The bits the chain reports on each image under ``limits`` (None: refused)."""
     a = vote_arrays(votes)
-    by_scan, by_graph = replay(a, *_accepted(a, limits))
-    return [v.scan_bits if s else v.graph_bits if g else None for v, s, g in zip(votes, by_scan, by_graph)]
+    by_scan, by_graph, by_closer = replay(a, *_accepted(a, limits))
+    return [v.scan_bits if s else v.graph_bits if g else v.closer_bits if c else None
+            for v, s, g, c in zip(votes, by_scan, by_graph, by_closer)]
 
 
 def replay_differences(votes: list[Vote], limits: Limits) -> list[str]:
     """Images where the replayed rules at ``limits`` (the current ones) disagree with what the
     readers decided themselves."""
     a = vote_arrays(votes)
-    scan, graph = _accepted(a, limits)
-    differ = (scan != a["scan_found"]) | (~a["scan_found"] & ~a["untagged"] & (graph != a["graph_found"]))
+    scan, graph, closer = _accepted(a, limits)
+    differ = ((scan != a["scan_found"]) | (~a["scan_found"] & ~a["untagged"] & (graph != a["graph_found"]))
+              | (a["scan_looks_closer"] & (closer != a["closer_found"])))
     return [v.name for v, d in zip(votes, differ) if d]
 
 
@@ -206,9 +232,11 @@ def outcomes(votes: list[Vote], grid: list[Limits]):
                            column([g.scan_margin for g in grid]))
     graph_ok = graph_accepts(a, column([g.graph_exact for g in grid]), column([g.graph_agreement for g in grid]),
                              column([g.graph_margin for g in grid]))
-    by_scan, by_graph = replay(a, scan_ok, graph_ok)
-    right = by_scan & a["scan_right"] | by_graph & a["graph_right"]
-    return right, (by_scan | by_graph) & ~right
+    closer_ok = scan_accepts(a, column([g.scan_exact for g in grid]), column([g.scan_agreement for g in grid]),
+                             column([g.scan_margin for g in grid]), "closer")
+    by_scan, by_graph, by_closer = replay(a, scan_ok, graph_ok, closer_ok)
+    right = by_scan & a["scan_right"] | by_graph & a["graph_right"] | by_closer & a["closer_right"]
+    return right, (by_scan | by_graph | by_closer) & ~right
 
 
 def best_limits(right, wrong, budget: float) -> int:

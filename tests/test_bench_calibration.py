@@ -19,7 +19,8 @@ def vote(**fields) -> cal.Vote:
     base = dict(name="x.png", truth=TRUTH, scan_found=False, untagged=False, scan_bits=TRUTH, scan_sites=6,
                 scan_exact=4, scan_agreement=0.9, scan_margin=0.5, scan_share=1.0, graph_found=False,
                 graph_bits=None, graph_exact=0, graph_agreement=0.0, graph_margin=-1.0, graph_orientation=0.0,
-                graph_share=0.0, graph_exact_of_scan=0)
+                graph_share=0.0, graph_exact_of_scan=0, closer_found=False, closer_bits=None, closer_sites=0,
+                closer_exact=0, closer_agreement=0.0, closer_margin=-1.0, closer_share=0.0)
     return cal.Vote(**{**base, **fields})
 
 
@@ -27,15 +28,23 @@ def test_the_chain_falls_through_profile_reader_graph_and_agreement():
     now = cal.current_limits()
     graph_read = dict(graph_bits=WRONG, graph_exact=9, graph_agreement=0.9, graph_margin=0.6,
                       graph_orientation=1.0, graph_share=1.0)
+    closer_read = dict(closer_found=True, closer_bits=WRONG, closer_sites=6, closer_exact=5, closer_agreement=0.9,
+                       closer_margin=0.5, closer_share=1.0)
     votes = [vote(),                                               # the profile reader accepts
              vote(scan_exact=1, **graph_read),                     # it refuses, the graph reads (wrong)
              vote(scan_exact=1, untagged=True, **graph_read),      # no tag in view: the graph is not asked
              vote(scan_exact=1, graph_bits=TRUTH, graph_exact=1),  # both refuse, but read the same bits
              vote(scan_exact=1, scan_margin=0.1, graph_bits=TRUTH),  # ... with the weakest bit too weak
-             vote(scan_exact=1, graph_exact_of_scan=2)]            # the graph read its vote at two starts
-    assert cal.answers(votes, now) == [TRUTH, WRONG, None, TRUTH, None, TRUTH]
+             vote(scan_exact=1, graph_exact_of_scan=2),            # the graph read its vote at two starts
+             vote(scan_exact=1, **closer_read),                    # all refuse; the closer look reads
+             vote(scan_exact=1, untagged=True, **closer_read),     # (no tag in view: no closer look)
+             vote(scan_exact=1, scan_margin=0.25, graph_bits=TRUTH, **closer_read),  # agreeing comes first
+             vote(scan_exact=1, **graph_read, **closer_read)]      # the graph reads first
+    assert cal.answers(votes, now) == [TRUTH, WRONG, None, TRUTH, None, TRUTH, WRONG, None, TRUTH, WRONG]
     looser = replace(now, scan_exact=1)
     assert cal.answers(votes, looser)[:3] == [TRUTH, TRUTH, TRUTH]
+    stricter = replace(now, scan_exact=6)  # the closer look is held to the same limits
+    assert cal.answers(votes, stricter)[6] is None
 
 
 def test_outcomes_count_right_and_wrong_per_limit():
@@ -63,7 +72,7 @@ def test_saved_votes_load_back_and_a_wrong_file_says_so(tmp_path):
     write_text(path, "".join(json.dumps(asdict(v)) + "\n" for v in votes))
     assert cal.load_votes(path) == votes
     (tmp_path / "bad.jsonl").write_text('{"name": 1}\n')
-    with pytest.raises(LayerCodeError, match="no votes saved by --save"):
+    with pytest.raises(LayerCodeError, match="no votes saved by --save of this version.*record them again"):
         cal.load_votes(tmp_path / "bad.jsonl")
 
 

@@ -283,7 +283,7 @@ def test_two_refused_readings_of_the_same_bits_are_taken_together(monkeypatch):
         monkeypatch.setattr(readers, "decode_image", lambda photo, **kw: DecodeResult(
             False, bits=graph_bits, reason="graph refused (forced)", confidence=0.4,
             detail={"paths": paths} if kw.get("keep_detail") else None))
-        monkeypatch.setattr(readers, "_scan", lambda photo, options: (None, {
+        monkeypatch.setattr(readers, "_scan", lambda photo, options, closer=False: (None, {
             "voted": scan_bits, "margin": scan_margin, "agreement": 0.9, "exact": 2, "share": 1.0,
             "reason": "scan refused (forced)"}))
         return readers.read_tag(photo, "both", bits=8, check="crc8")
@@ -306,6 +306,74 @@ def test_two_refused_readings_of_the_same_bits_are_taken_together(monkeypatch):
     assert not run(other, BITS, 0.1, [BITS, BITS, BITS]).found         # the scan's vote too weak
     assert not run(other, broken, 0.5, [broken, broken]).found         # exact, but the check fails
     assert run(other, BITS, 0.5, [BITS, BITS]).detail is None          # detail only when asked
+
+
+def test_a_refused_vote_is_looked_at_again_closer_after_every_reader_refused(monkeypatch):
+    import layercode.decode.readers as readers
+    from layercode.decode.io import photo_from_array
+    from layercode.decode.result import DecodeResult
+    from layercode.decode.scan import ScanResult, ScanSettings
+
+    photo = photo_from_array(np.zeros((50, 50, 3), np.uint8))
+    looks, graph_calls = [], []
+    read = ScanResult(bits=BITS, id=ID, check="ok", confidence=0.7, profiles=5, exact=4, seconds=0.03,
+                      format=FMT.to_dict())
+
+    def fake_scan(photo, options, closer=False):
+        looks.append(closer)
+        if closer:
+            return read, {"seconds": 0.03, "scale": 0.75}
+        return None, {"voted": BITS[::-1], "margin": 0.1, "reason": "scan refused (forced)", "seconds": 0.02,
+                      "scale": 0.5}
+
+    def fake_graph(photo, **kw):
+        graph_calls.append(kw)
+        return DecodeResult(False, reason="graph refused (forced)", seconds=0.05)
+
+    monkeypatch.setattr(readers, "_scan", fake_scan)
+    monkeypatch.setattr(readers, "decode_image", fake_graph)
+    got = readers.read_tag(photo, "both", bits=8, check="crc8")
+    assert got.found and got.id == ID and got.stages["reader"] == readers.CLOSER_READER
+    assert looks == [False, True] and len(graph_calls) == 1  # the graph decoder was asked in between
+    assert got.stages["first_look"]["scale"] == 0.5 and got.stages["scan"]["scale"] == 0.75
+    assert got.stages["graph_reason"] == "graph refused (forced)"
+    assert abs(got.seconds - 0.10) < 1e-9  # all three readings
+    looks.clear()
+    alone = readers.read_tag(photo, "scan", bits=8, check="crc8")
+    assert alone.found and looks == [False, True] and len(graph_calls) == 1
+    assert readers.read_tag(photo, "graph", bits=8, check="crc8").found is False and looks == [False, True]
+
+    # a first look that found no string to vote on is not looked at again
+    monkeypatch.setattr(readers, "_scan", lambda photo, options, closer=False: (
+        looks.append(closer), (None, {"reason": "no complete string between two markers"}))[1])
+    looks.clear()
+    assert not readers.read_tag(photo, "both", bits=8, check="crc8").found and looks == [False]
+    # a second refusal keeps both looks' reasons
+    monkeypatch.setattr(readers, "_scan", lambda photo, options, closer=False: (None, {
+        "voted": BITS, "margin": 0.1, "reason": "closer refused" if closer else "first refused", "seconds": 0.01}))
+    twice = readers.read_tag(photo, "both", bits=8, check="crc8")
+    assert not twice.found and twice.stages["scan"]["reason"] == "first refused"
+    assert twice.stages["scan"]["closer"]["reason"] == "closer refused"
+    assert abs(twice.seconds - 0.07) < 1e-9
+    closer = ScanSettings().looking_closer()
+    assert closer.target_width_px == 1.5 * ScanSettings().target_width_px and closer.closer == 1.0
+    assert closer.min_thin_px == 1.5 * ScanSettings().min_thin_px
+
+
+def test_the_closer_look_reads_an_authors_jpeg_the_first_refuses():
+    """10046261_17: the first look's vote is right but one bit's layers stand 0.22 from the
+    thin/thick threshold; at 1.5× the working scale they clear it."""
+    path = DATA / "jpeg" / "10046261_17.jpg"
+    if not path.exists():
+        pytest.skip(f"the authors' images are absent ({DATA})")
+    from layercode.decode import read_photo
+    from layercode.decode.readers import CLOSER_READER, read_tag
+
+    photo = read_photo(path)
+    first = scan_decode(photo, bits=24, check="none", stages=(stages := {}))
+    assert first is None and stages["voted"] == format(10046261, "024b")
+    got = read_tag(photo, bits=24, check="none")
+    assert got.found and got.id == 10046261 and got.stages["reader"] == CLOSER_READER
 
 
 # --- the batched stages equal the first, one-profile code --------------------------------------------------------

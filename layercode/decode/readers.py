@@ -7,6 +7,10 @@ profiles show no tag at all (no bit ratio beside the ratio 1 of equal layers). W
 abstain but the graph decoder read the profile reader's vote too — as its own vote, or
 exactly on two independent start crossings — and the profile reader's weakest bit is not at
 the thin/thick threshold, the two independent readings are taken together as the answer.
+Where the profile reader voted but every reading refused, it looks once more at
+``ScanSettings.closer`` times its working scale (:data:`CLOSER_READER`): the working scale
+trades the precision of each layer's width for speed, and a vote that fell short of the limits
+may clear them with wider stripes.
 """
 
 from __future__ import annotations
@@ -22,14 +26,16 @@ READERS = ("both", "scan", "graph")
 DEFAULT_READER = "both"
 AGREEING_MARGIN = 0.2  # the profile reader's min bit margin for two refused readings to count
 AGREEING_STARTS = 2    # or this many graph start crossings that read the profile reader's vote exactly
+CLOSER_READER = "scan, closer look"  # stages["reader"] of a read by the profile reader's second look
 
 
-def _scan(photo: Photo, options: dict) -> tuple[object, dict]:
-    from layercode.decode.scan import scan_decode
+def _scan(photo: Photo, options: dict, closer: bool = False) -> tuple[object, dict]:
+    from layercode.decode.scan import ScanSettings, scan_decode
 
     scan_options = {k: v for k, v in options.items() if k in ("bits", "check", "ecc_symbols", "M", "N")}
     stages: dict = {}
-    return scan_decode(photo, stages=stages, **scan_options), stages
+    settings = ScanSettings().looking_closer() if closer else ScanSettings()
+    return scan_decode(photo, stages=stages, settings=settings, **scan_options), stages
 
 
 def _from_scan(scanned, stages: dict, seconds: float, keep_detail: bool) -> DecodeResult:
@@ -43,9 +49,11 @@ def _from_scan(scanned, stages: dict, seconds: float, keep_detail: bool) -> Deco
 def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeResult:
     """Read a tag from ``photo`` with ``reader``: "scan" (the profile reader), "graph" (the
     region-graph decoder) or "both" (the profile reader, then the graph decoder where it
-    abstains). ``options`` as for :func:`decode_image` (``keep_detail`` also keeps the
-    profile reader's lines for the overlay). A refusal carries the reasons of every reader
-    asked (``reason`` of the last, ``stages["scan"]["reason"]`` of the profile reader).
+    abstains). With "scan" and "both" the profile reader looks closer last where it had
+    voted (:func:`_look_closer`). ``options`` as for :func:`decode_image` (``keep_detail``
+    also keeps the profile reader's lines for the overlay). A refusal carries the reasons of
+    every reader asked (``reason`` of the last, ``stages["scan"]["reason"]`` of the profile
+    reader, ``stages["scan"]["closer"]`` of its closer look).
     """
     if reader not in READERS:
         raise ValueError(f"unknown reader {reader!r}")
@@ -58,7 +66,12 @@ def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeRes
         if scanned is not None:
             return _from_scan(scanned, scan_stages, seconds, keep)
         if reader == "scan" or scan_stages.get("untagged"):
-            return DecodeResult(False, reason=scan_stages.get("reason", "no tag found"), seconds=seconds,
+            closer, spent, refused = _look_closer(photo, options, scan_stages, keep)
+            if closer is not None:
+                return replace(closer, seconds=seconds + spent)
+            if refused is not None:
+                scan_stages["closer"] = refused
+            return DecodeResult(False, reason=scan_stages.get("reason", "no tag found"), seconds=seconds + spent,
                                 stages={"scan": scan_stages, "reader": "scan"})
     voted = scan_stages.get("voted")
     result = decode_image(photo, **{**options, "keep_detail": keep or bool(voted)})
@@ -84,7 +97,30 @@ def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeRes
             return replace(result, found=True, bits=voted, id=payload.id, check=payload.check, reason="",
                            confidence=round(max(confidence, result.confidence if result.bits == voted else 0.0), 3),
                            format=fmt.to_dict(), seconds=result.seconds + seconds, stages=stages)
+    if not result.found:
+        closer, spent, refused = _look_closer(photo, options, scan_stages, keep)
+        seconds += spent
+        if closer is not None:
+            return replace(closer, seconds=result.seconds + seconds,
+                           stages={**closer.stages, "graph_reason": result.reason})
+        if refused is not None:
+            stages["scan"]["closer"] = refused
     return replace(result, seconds=result.seconds + seconds, stages=stages)
+
+
+def _look_closer(photo: Photo, options: dict, scan_stages: dict, keep: bool):
+    """The profile reader's second look, at ``ScanSettings.closer`` × the working scale,
+    where its first look voted and was refused. Returns (the read or None, seconds spent,
+    the second look's stages where it refused too or None)."""
+    if not scan_stages.get("voted"):
+        return None, 0.0, None
+    scanned, stages = _scan(photo, options, closer=True)
+    spent = stages.get("seconds", 0.0)
+    if scanned is None:
+        return None, spent, {k: v for k, v in stages.items() if k != "seconds"}
+    read = _from_scan(scanned, stages, spent, keep)
+    first = {k: v for k, v in scan_stages.items() if k != "seconds"}
+    return replace(read, stages={**read.stages, "reader": CLOSER_READER, "first_look": first}), spent, None
 
 
 def _agree(result: DecodeResult, scan_stages: dict, paths: list) -> bool:

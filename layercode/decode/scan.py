@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -87,6 +87,12 @@ class ScanSettings:
     open_share: float = 0.5        # the same for a raw payload without a hint
     checked_share: float = 0.1     # the same with check bits (below min_share: the raw margin too)
     open_raw_min_bits: int = 8     # shortest raw payload accepted without a length hint
+    closer: float = 1.5            # a vote every reader refused is looked at again at this × the working scale
+
+    def looking_closer(self) -> "ScanSettings":
+        """These settings at ``closer`` × the working scale: every stripe that many times wider."""
+        return replace(self, target_width_px=self.target_width_px * self.closer,
+                       min_thin_px=self.min_thin_px * self.closer, closer=1.0)
 
 
 @dataclass
