@@ -5,8 +5,8 @@ The limits that decide when a reader abstains (independent strings reading the v
 every bit's agreement and level margin) were chosen on all 1,517 of the authors' images. To
 see how much of their balance of reads and misreads is fitted to this set, each image is read
 once by each reader (raw 24 bits with the length hint, as :mod:`layercode.bench_decode`
-reads), every vote kept with its statistics (and the profile reader's second, closer look where
-its first voted); the chain of :func:`layercode.decode.readers.read_tag` is then replayed under other limits without decoding again. Limits are chosen on a random half
+reads), every vote kept with its statistics (and each reader's second, closer look where its
+first voted); the chain of :func:`layercode.decode.readers.read_tag` is then replayed under other limits without decoding again. Limits are chosen on a random half
 (most reads with misreads under ``--budget`` there) and scored on the other half; the current
 limits are scored on the same halves.
 
@@ -41,7 +41,8 @@ class Vote:
     (None where it stopped before voting; ``scan_found`` its own decision), ``graph_*`` the
     graph decoder's; ``graph_exact_of_scan``: the graph's start crossings that read the profile
     reader's vote exactly (the agreeing rule); ``closer_*`` the profile reader's vote at its
-    closer working scale (read where its first look voted)."""
+    closer working scale (read where its first look voted), ``graph_closer_*`` the graph
+    decoder's (read where ``Settings.closer_exact`` of its starts read its first vote)."""
 
     name: str
     truth: str
@@ -68,6 +69,13 @@ class Vote:
     closer_agreement: float
     closer_margin: float
     closer_share: float
+    graph_closer_found: bool
+    graph_closer_bits: str | None
+    graph_closer_exact: int
+    graph_closer_agreement: float
+    graph_closer_margin: float
+    graph_closer_orientation: float
+    graph_closer_share: float
 
 
 @dataclass(frozen=True)
@@ -97,9 +105,9 @@ def current_limits() -> Limits:
 
 
 def read_votes(photo, name: str, truth: str) -> Vote:
-    """Both readers' votes on ``photo`` (raw ``BITS`` bits, length hint), and the profile
-    reader's closer look where its first voted."""
-    from layercode.decode import decode_image
+    """Both readers' votes on ``photo`` (raw ``BITS`` bits, length hint), and their closer
+    looks where their first voted."""
+    from layercode.decode import Settings, decode_image
     from layercode.decode.scan import ScanSettings, scan_decode
 
     st: dict = {}
@@ -111,13 +119,19 @@ def read_votes(photo, name: str, truth: str) -> Vote:
     closer: dict = {}
     closer_found = voted and scan_decode(photo, bits=BITS, check="none", stages=closer,
                                          settings=ScanSettings().looking_closer()) is not None
+    again = None
+    if graph.bits and g.get("exact_starts", 0) >= Settings().closer_exact:
+        again = decode_image(photo, bits=BITS, check="none", settings=Settings().looking_closer())
+    a = again.stages if again is not None else {}
     return Vote(name, truth, scanned is not None, bool(st.get("untagged")), voted,
                 st.get("sites", 0), st.get("exact", 0), st.get("agreement", 0.0), st.get("margin", -1.0),
                 st.get("share", 0.0), graph.found, graph.bits or None, g.get("exact_starts", 0),
                 g.get("min_agreement", 0.0), g.get("min_margin", -1.0), g.get("orientation", 0.0),
                 g.get("share", 0.0), len({p.start for p in paths if voted and p.data_bits == voted}),
                 bool(closer_found), closer.get("voted"), closer.get("sites", 0), closer.get("exact", 0),
-                closer.get("agreement", 0.0), closer.get("margin", -1.0), closer.get("share", 0.0))
+                closer.get("agreement", 0.0), closer.get("margin", -1.0), closer.get("share", 0.0),
+                bool(again and again.found), again.bits or None if again else None, a.get("exact_starts", 0),
+                a.get("min_agreement", 0.0), a.get("min_margin", -1.0), a.get("orientation", 0.0), a.get("share", 0.0))
 
 
 def load_votes(path: Path) -> list[Vote]:
@@ -141,14 +155,20 @@ def vote_arrays(votes: list[Vote]) -> dict:
     """The votes' fields as arrays (one entry per image) and what follows from them."""
     import numpy as np
 
+    from layercode.decode import Settings
+
     a = {k: np.array([getattr(v, k) for v in votes]) for k in Vote.__dataclass_fields__
-         if k not in ("name", "truth", "scan_bits", "graph_bits", "closer_bits")}
+         if k not in ("name", "truth", "scan_bits", "graph_bits", "closer_bits", "graph_closer_bits")}
     a["scan_right"] = np.array([v.scan_bits == v.truth for v in votes])
     a["graph_right"] = np.array([v.graph_bits == v.truth for v in votes])
     a["closer_right"] = np.array([v.closer_bits == v.truth for v in votes])
     a["scan_looks_closer"] = np.array([bool(v.scan_bits) for v in votes])  # (a blank vote too)
     a["scan_voted"] = np.array([not _blank(v.scan_bits) for v in votes])
     a["closer_voted"] = np.array([not _blank(v.closer_bits) for v in votes])
+    a["graph_closer_voted"] = np.array([not _blank(v.graph_closer_bits) for v in votes])
+    a["graph_closer_right"] = np.array([v.graph_closer_bits == v.truth for v in votes])
+    a["graph_closer_same"] = np.array([bool(v.graph_bits) and v.graph_closer_bits == v.graph_bits for v in votes])
+    a["graph_looks_closer"] = np.array([bool(v.graph_bits) for v in votes]) & (a["graph_exact"] >= Settings().closer_exact)
     a["graph_voted"] = np.array([not _blank(v.graph_bits) for v in votes])
     a["agree_bits"] = np.array([bool(v.scan_bits) and v.graph_bits == v.scan_bits for v in votes])
     return a
@@ -166,21 +186,25 @@ def scan_accepts(a: dict, exact, agreement, margin, look: str = "scan"):
             & (a[f"{look}_margin"] >= margin))
 
 
-def graph_accepts(a: dict, exact, agreement, margin):
-    """:func:`layercode.decode.decode_image`'s rule for a raw payload of known length."""
+def graph_accepts(a: dict, exact, agreement, margin, look: str = "graph"):
+    """:func:`layercode.decode.decode_image`'s rule for a raw payload of known length, on its
+    first look (``look`` "graph") or its closer one ("graph_closer")."""
     from layercode.decode import Settings
 
     g = Settings()
-    return (a["graph_voted"] & (a["graph_orientation"] >= g.accept_orientation) & (a["graph_share"] >= g.accept_share)
-            & (a["graph_exact"] >= exact) & (a["graph_agreement"] >= agreement) & (a["graph_margin"] >= margin))
+    return (a[f"{look}_voted"] & (a[f"{look}_orientation"] >= g.accept_orientation)
+            & (a[f"{look}_share"] >= g.accept_share) & (a[f"{look}_exact"] >= exact)
+            & (a[f"{look}_agreement"] >= agreement) & (a[f"{look}_margin"] >= margin))
 
 
-def replay(a: dict, scan_ok, graph_ok, closer_ok):
+def replay(a: dict, scan_ok, graph_ok, closer_ok, graph_closer_ok):
     """Where :func:`~layercode.decode.readers.read_tag`'s chain answers with the profile
-    reader's vote, where with the graph decoder's and where with the profile reader's closer
-    look, given that they accept ``scan_ok``, ``graph_ok`` and ``closer_ok``: the profile
-    reader; where it refuses (and saw stripes with bit ratios) the graph decoder; where both
-    refuse, the agreeing rule; and where that fails too, the closer look at a vote."""
+    reader's vote, the graph decoder's, the profile reader's closer look and the graph
+    decoder's, given that they accept ``scan_ok``, ``graph_ok``, ``closer_ok`` and
+    ``graph_closer_ok``: the profile reader; where it refuses (and saw stripes with bit
+    ratios) the graph decoder; where both refuse, the agreeing rule; where that fails too,
+    the profile reader's closer look at its vote, then the graph decoder's at its own (which
+    must read the same bits)."""
     from layercode.decode.readers import AGREEING_MARGIN, AGREEING_STARTS
 
     agree = a["scan_voted"] & (a["scan_margin"] >= AGREEING_MARGIN) & (
@@ -188,30 +212,35 @@ def replay(a: dict, scan_ok, graph_ok, closer_ok):
     rest = ~scan_ok & ~a["untagged"]
     by_scan = scan_ok | rest & ~graph_ok & agree
     by_graph = rest & graph_ok
-    return by_scan, by_graph, rest & ~graph_ok & ~agree & a["scan_looks_closer"] & closer_ok
+    left = rest & ~graph_ok & ~agree
+    by_closer = left & a["scan_looks_closer"] & closer_ok
+    by_graph_closer = left & ~by_closer & a["graph_looks_closer"] & a["graph_closer_same"] & graph_closer_ok
+    return by_scan, by_graph, by_closer, by_graph_closer
 
 
 def _accepted(a: dict, limits: Limits):
     return (scan_accepts(a, limits.scan_exact, limits.scan_agreement, limits.scan_margin),
             graph_accepts(a, limits.graph_exact, limits.graph_agreement, limits.graph_margin),
-            scan_accepts(a, limits.scan_exact, limits.scan_agreement, limits.scan_margin, "closer"))
+            scan_accepts(a, limits.scan_exact, limits.scan_agreement, limits.scan_margin, "closer"),
+            graph_accepts(a, limits.graph_exact, limits.graph_agreement, limits.graph_margin, "graph_closer"))
 
 
 def answers(votes: list[Vote], limits: Limits) -> list[str | None]:
     """The bits the chain reports on each image under ``limits`` (None: refused)."""
     a = vote_arrays(votes)
-    by_scan, by_graph, by_closer = replay(a, *_accepted(a, limits))
-    return [v.scan_bits if s else v.graph_bits if g else v.closer_bits if c else None
-            for v, s, g, c in zip(votes, by_scan, by_graph, by_closer)]
+    by_scan, by_graph, by_closer, by_graph_closer = replay(a, *_accepted(a, limits))
+    return [v.scan_bits if s else v.graph_bits if g else v.closer_bits if c else v.graph_closer_bits if gc else None
+            for v, s, g, c, gc in zip(votes, by_scan, by_graph, by_closer, by_graph_closer)]
 
 
 def replay_differences(votes: list[Vote], limits: Limits) -> list[str]:
     """Images where the replayed rules at ``limits`` (the current ones) disagree with what the
     readers decided themselves."""
     a = vote_arrays(votes)
-    scan, graph, closer = _accepted(a, limits)
+    scan, graph, closer, graph_closer = _accepted(a, limits)
     differ = ((scan != a["scan_found"]) | (~a["scan_found"] & ~a["untagged"] & (graph != a["graph_found"]))
-              | (a["scan_looks_closer"] & (closer != a["closer_found"])))
+              | (a["scan_looks_closer"] & (closer != a["closer_found"]))
+              | (a["graph_looks_closer"] & (graph_closer != a["graph_closer_found"])))
     return [v.name for v, d in zip(votes, differ) if d]
 
 
@@ -234,9 +263,12 @@ def outcomes(votes: list[Vote], grid: list[Limits]):
                              column([g.graph_margin for g in grid]))
     closer_ok = scan_accepts(a, column([g.scan_exact for g in grid]), column([g.scan_agreement for g in grid]),
                              column([g.scan_margin for g in grid]), "closer")
-    by_scan, by_graph, by_closer = replay(a, scan_ok, graph_ok, closer_ok)
-    right = by_scan & a["scan_right"] | by_graph & a["graph_right"] | by_closer & a["closer_right"]
-    return right, (by_scan | by_graph | by_closer) & ~right
+    graph_closer_ok = graph_accepts(a, column([g.graph_exact for g in grid]), column([g.graph_agreement for g in grid]),
+                                    column([g.graph_margin for g in grid]), "graph_closer")
+    by_scan, by_graph, by_closer, by_graph_closer = replay(a, scan_ok, graph_ok, closer_ok, graph_closer_ok)
+    right = (by_scan & a["scan_right"] | by_graph & a["graph_right"] | by_closer & a["closer_right"]
+             | by_graph_closer & a["graph_closer_right"])
+    return right, (by_scan | by_graph | by_closer | by_graph_closer) & ~right
 
 
 def best_limits(right, wrong, budget: float) -> int:

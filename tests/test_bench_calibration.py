@@ -20,7 +20,9 @@ def vote(**fields) -> cal.Vote:
                 scan_exact=4, scan_agreement=0.9, scan_margin=0.5, scan_share=1.0, graph_found=False,
                 graph_bits=None, graph_exact=0, graph_agreement=0.0, graph_margin=-1.0, graph_orientation=0.0,
                 graph_share=0.0, graph_exact_of_scan=0, closer_found=False, closer_bits=None, closer_sites=0,
-                closer_exact=0, closer_agreement=0.0, closer_margin=-1.0, closer_share=0.0)
+                closer_exact=0, closer_agreement=0.0, closer_margin=-1.0, closer_share=0.0, graph_closer_found=False,
+                graph_closer_bits=None, graph_closer_exact=0, graph_closer_agreement=0.0, graph_closer_margin=-1.0,
+                graph_closer_orientation=0.0, graph_closer_share=0.0)
     return cal.Vote(**{**base, **fields})
 
 
@@ -28,6 +30,11 @@ def test_the_chain_falls_through_profile_reader_graph_and_agreement():
     now = cal.current_limits()
     graph_read = dict(graph_bits=WRONG, graph_exact=9, graph_agreement=0.9, graph_margin=0.6,
                       graph_orientation=1.0, graph_share=1.0)
+    graph_vote = dict(graph_bits=WRONG, graph_exact=2, graph_agreement=0.9, graph_margin=0.1,
+                      graph_orientation=1.0, graph_share=1.0)  # refused on its margin
+    graph_again = dict(graph_closer_found=True, graph_closer_bits=WRONG, graph_closer_exact=6,
+                       graph_closer_agreement=0.9, graph_closer_margin=0.5, graph_closer_orientation=1.0,
+                       graph_closer_share=1.0)
     closer_read = dict(closer_found=True, closer_bits=WRONG, closer_sites=6, closer_exact=5, closer_agreement=0.9,
                        closer_margin=0.5, closer_share=1.0)
     votes = [vote(),                                               # the profile reader accepts
@@ -39,8 +46,15 @@ def test_the_chain_falls_through_profile_reader_graph_and_agreement():
              vote(scan_exact=1, **closer_read),                    # all refuse; the closer look reads
              vote(scan_exact=1, untagged=True, **closer_read),     # (no tag in view: no closer look)
              vote(scan_exact=1, scan_margin=0.25, graph_bits=TRUTH, **closer_read),  # agreeing comes first
-             vote(scan_exact=1, **graph_read, **closer_read)]      # the graph reads first
-    assert cal.answers(votes, now) == [TRUTH, WRONG, None, TRUTH, None, TRUTH, WRONG, None, TRUTH, WRONG]
+             vote(scan_exact=1, **graph_read, **closer_read),      # the graph reads first
+             vote(scan_exact=1, **graph_vote, **graph_again),      # all refuse; the graph reads its vote closer
+             vote(scan_exact=1, **{**graph_vote, "graph_exact": 1}, **graph_again),  # too few starts to look
+             vote(scan_exact=1, **graph_vote, **{**graph_again, "graph_closer_bits": TRUTH}),  # other bits
+             vote(scan_exact=1, **graph_vote, **graph_again, **closer_read)]  # the profile reader's look first
+    assert cal.answers(votes, now) == [TRUTH, WRONG, None, TRUTH, None, TRUTH, WRONG, None, TRUTH, WRONG,
+                                       WRONG, None, None, WRONG]
+    assert cal.replay(cal.vote_arrays(votes), *cal._accepted(cal.vote_arrays(votes), now))[3].tolist() == \
+        [False] * 10 + [True, False, False, False]
     looser = replace(now, scan_exact=1)
     assert cal.answers(votes, looser)[:3] == [TRUTH, TRUTH, TRUTH]
     stricter = replace(now, scan_exact=6)  # the closer look is held to the same limits

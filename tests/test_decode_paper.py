@@ -21,11 +21,11 @@ SUCCESSFUL = sorted((DATA / "renders" / "successful").glob("*.png"))
 FAILED = sorted((DATA / "renders" / "failed").glob("*.png"))
 JPEG_SAMPLE = sorted((DATA / "jpeg").glob("*.jpg"))[::20]  # 75 fixed images
 
-FLOOR_SUCCESSFUL = 6   # measured 6 (default reader: profile reader, then the graph decoder; 7 before
-                       # the halving resize, whose 10061258_03 is luck either way: see the noise test)
+FLOOR_SUCCESSFUL = 7   # measured 7 (default reader: profile reader, then the graph decoder; 10061258_03
+                       # reads only through the graph decoder's closer look: see its test)
 FLOOR_NOISY = 14       # measured 14 of the 20 reads of the successful renders under noise, below
 FLOOR_FAILED = 2       # measured 2
-FLOOR_JPEG = 55        # measured 56 of the 75; one image of slack for floating-point differences
+FLOOR_JPEG = 56        # measured 57 of the 75; one image of slack for floating-point differences
 
 
 def need(files):
@@ -60,6 +60,21 @@ def test_successful_renders_floor():
     need(SUCCESSFUL)
     correct = sum(decoded(p).found and decoded(p).id == truth(p) for p in SUCCESSFUL)
     assert correct >= FLOOR_SUCCESSFUL
+
+
+def test_a_successful_render_reads_through_the_graph_decoders_closer_look():
+    """10061258_03: the graph decoder's first vote is right, read exactly from 6 starts, but
+    one bit's ratio stands 0.17 from the threshold (0.25 needed); at 1.5× its working scale
+    it reads the same bits with every limit met."""
+    path = DATA / "renders" / "successful" / "10061258_03.png"
+    if not path.exists():
+        pytest.skip(f"the paper data in {DATA} is absent")
+    from layercode.decode.readers import CLOSER_GRAPH
+
+    result = decoded(path)
+    assert result.found and result.id == truth(path) and result.stages["reader"] == CLOSER_GRAPH
+    first = result.stages["first_look"]
+    assert first["exact_starts"] >= 6 and first["min_margin"] < 0.25 <= result.stages["min_margin"]
 
 
 def test_successful_renders_under_imperceptible_noise():

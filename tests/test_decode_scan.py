@@ -333,7 +333,7 @@ def test_a_refused_vote_is_looked_at_again_closer_after_every_reader_refused(mon
     monkeypatch.setattr(readers, "_scan", fake_scan)
     monkeypatch.setattr(readers, "decode_image", fake_graph)
     got = readers.read_tag(photo, "both", bits=8, check="crc8")
-    assert got.found and got.id == ID and got.stages["reader"] == readers.CLOSER_READER
+    assert got.found and got.id == ID and got.stages["reader"] == readers.CLOSER_SCAN
     assert looks == [False, True] and len(graph_calls) == 1  # the graph decoder was asked in between
     assert got.stages["first_look"]["scale"] == 0.5 and got.stages["scan"]["scale"] == 0.75
     assert got.stages["graph_reason"] == "graph refused (forced)"
@@ -360,6 +360,49 @@ def test_a_refused_vote_is_looked_at_again_closer_after_every_reader_refused(mon
     assert closer.min_thin_px == 1.5 * ScanSettings().min_thin_px
 
 
+def test_the_graph_decoder_looks_closer_at_its_own_refused_vote(monkeypatch):
+    import layercode.decode.readers as readers
+    from layercode.decode.io import photo_from_array
+    from layercode.decode.result import DecodeResult
+
+    photo = photo_from_array(np.zeros((50, 50, 3), np.uint8))
+    monkeypatch.setattr(readers, "_scan", lambda photo, options, closer=False: (None, {
+        "reason": "no complete string between two markers", "seconds": 0.01}))
+    looks = []
+
+    def graph(first_bits, exact, again_found, again_bits):
+        def fake(photo, **kw):
+            closer = kw.get("settings") is not None
+            looks.append(kw["settings"].target_width_px if closer else None)
+            if closer:
+                return DecodeResult(again_found, bits=again_bits, id=ID if again_found else None, check="ok",
+                                    reason="" if again_found else "closer refused", seconds=0.2,
+                                    stages={"exact_starts": 5, "scale": 0.75})
+            return DecodeResult(False, bits=first_bits, reason="margin too small (forced)", seconds=0.1,
+                                stages={"exact_starts": exact, "scale": 0.5})
+        monkeypatch.setattr(readers, "decode_image", fake)
+        looks.clear()
+        return readers.read_tag(photo, "both", bits=8, check="crc8")
+
+    got = graph(BITS, 3, True, BITS)
+    assert got.found and got.id == ID and got.stages["reader"] == readers.CLOSER_GRAPH
+    assert looks == [None, 1.5 * readers.Settings().target_width_px]
+    assert got.stages["first_look"]["scale"] == 0.5 and "scan" in got.stages
+    assert abs(got.seconds - 0.31) < 1e-9
+    alone = readers.read_tag(photo, "graph", bits=8, check="crc8")  # the graph decoder alone looks closer too
+    assert alone.found and alone.stages["reader"] == readers.CLOSER_GRAPH and abs(alone.seconds - 0.3) < 1e-9
+    other = graph(BITS, 3, True, BITS[::-1])  # the closer look passes but reads other bits
+    assert not other.found and other.stages["closer"]["reason"] == "the closer look read other bits"
+    assert not graph(BITS, 3, False, BITS).found and looks == [None, 1.5 * readers.Settings().target_width_px]
+    assert not graph(BITS, readers.Settings().closer_exact - 1, True, BITS).found and looks == [None]
+    assert not graph("", 3, True, BITS).found and looks == [None]
+    broken = BITS[:-1] + ("1" if BITS[-1] == "0" else "0")
+    monkeypatch.setattr(readers, "decode_image", lambda photo, **kw: (looks.append(kw.get("settings")), DecodeResult(
+        False, bits=broken, check="failed", reason="the check bits do not match", stages={"exact_starts": 9}))[1])
+    looks.clear()  # the same bits would fail their check again: no second look
+    assert not readers.read_tag(photo, "both", bits=8, check="crc8").found and looks == [None]
+
+
 def test_the_closer_look_reads_an_authors_jpeg_the_first_refuses():
     """10046261_17: the first look's vote is right but one bit's layers stand 0.22 from the
     thin/thick threshold; at 1.5× the working scale they clear it."""
@@ -367,13 +410,13 @@ def test_the_closer_look_reads_an_authors_jpeg_the_first_refuses():
     if not path.exists():
         pytest.skip(f"the authors' images are absent ({DATA})")
     from layercode.decode import read_photo
-    from layercode.decode.readers import CLOSER_READER, read_tag
+    from layercode.decode.readers import CLOSER_SCAN, read_tag
 
     photo = read_photo(path)
     first = scan_decode(photo, bits=24, check="none", stages=(stages := {}))
     assert first is None and stages["voted"] == format(10046261, "024b")
     got = read_tag(photo, bits=24, check="none")
-    assert got.found and got.id == 10046261 and got.stages["reader"] == CLOSER_READER
+    assert got.found and got.id == 10046261 and got.stages["reader"] == CLOSER_SCAN
 
 
 # --- the batched stages equal the first, one-profile code --------------------------------------------------------

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -68,6 +68,14 @@ class Settings:
     checked_exact: int = 2
     checked_agreement: float = 0.6
     checked_margin: float = 0.0
+    # A refused vote looked at again (layercode.decode.readers): at this × the working scale,
+    # where at least closer_exact start crossings read it exactly
+    closer: float = 1.5
+    closer_exact: int = 2
+
+    def looking_closer(self) -> "Settings":
+        """These settings at ``closer`` × the working scale: every stripe that many times wider."""
+        return replace(self, target_width_px=self.target_width_px * self.closer, closer=1.0)
 
 
 class _Laps:

@@ -8,16 +8,18 @@ abstain but the graph decoder read the profile reader's vote too — as its own 
 exactly on two independent start crossings — and the profile reader's weakest bit is not at
 the thin/thick threshold, the two independent readings are taken together as the answer.
 Where the profile reader voted but every reading refused, it looks once more at
-``ScanSettings.closer`` times its working scale (:data:`CLOSER_READER`): the working scale
+``ScanSettings.closer`` times its working scale (:data:`CLOSER_SCAN`): the working scale
 trades the precision of each layer's width for speed, and a vote that fell short of the limits
-may clear them with wider stripes.
+may clear them with wider stripes. Where that refuses too, the graph decoder looks closer at
+its own refused vote (:data:`CLOSER_GRAPH`), and its second reading counts only where it
+passes the limits and reads the same bits as the first.
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
 
-from layercode.decode import decode_image
+from layercode.decode import Settings, decode_image
 from layercode.decode.io import Photo
 from layercode.decode.result import DecodeResult, vote_confidence
 from layercode.payload import decode_payload, format_for
@@ -26,7 +28,8 @@ READERS = ("both", "scan", "graph")
 DEFAULT_READER = "both"
 AGREEING_MARGIN = 0.2  # the profile reader's min bit margin for two refused readings to count
 AGREEING_STARTS = 2    # or this many graph start crossings that read the profile reader's vote exactly
-CLOSER_READER = "scan, closer look"  # stages["reader"] of a read by the profile reader's second look
+CLOSER_SCAN = "scan, closer look"    # stages["reader"] of a read by the profile reader's second look
+CLOSER_GRAPH = "graph, closer look"  # … by the graph decoder's second look
 
 
 def _scan(photo: Photo, options: dict, closer: bool = False) -> tuple[object, dict]:
@@ -49,8 +52,8 @@ def _from_scan(scanned, stages: dict, seconds: float, keep_detail: bool) -> Deco
 def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeResult:
     """Read a tag from ``photo`` with ``reader``: "scan" (the profile reader), "graph" (the
     region-graph decoder) or "both" (the profile reader, then the graph decoder where it
-    abstains). With "scan" and "both" the profile reader looks closer last where it had
-    voted (:func:`_look_closer`). ``options`` as for :func:`decode_image` (``keep_detail``
+    abstains). Each reader asked looks closer last at a vote it refused (:func:`_look_closer`,
+    :func:`_graph_closer`). ``options`` as for :func:`decode_image` (``keep_detail``
     also keeps the profile reader's lines for the overlay). A refusal carries the reasons of
     every reader asked (``reason`` of the last, ``stages["scan"]["reason"]`` of the profile
     reader, ``stages["scan"]["closer"]`` of its closer look).
@@ -76,7 +79,8 @@ def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeRes
     voted = scan_stages.get("voted")
     result = decode_image(photo, **{**options, "keep_detail": keep or bool(voted)})
     if reader == "graph":
-        return result
+        again, spent, _ = _graph_closer(photo, options, result) if not result.found else (None, 0.0, None)
+        return result if again is None else replace(again, seconds=result.seconds + spent)
     paths = (result.detail or {}).get("paths") or []
     if not keep and result.detail is not None:
         result = replace(result, detail=None)
@@ -105,6 +109,13 @@ def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeRes
                            stages={**closer.stages, "graph_reason": result.reason})
         if refused is not None:
             stages["scan"]["closer"] = refused
+        again, spent, refused = _graph_closer(photo, options, result)
+        seconds += spent
+        if again is not None:
+            return replace(again, seconds=result.seconds + seconds,
+                           stages={**again.stages, "scan": stages["scan"]})
+        if refused is not None:
+            stages["closer"] = refused
     return replace(result, seconds=result.seconds + seconds, stages=stages)
 
 
@@ -120,7 +131,25 @@ def _look_closer(photo: Photo, options: dict, scan_stages: dict, keep: bool):
         return None, spent, {k: v for k, v in stages.items() if k != "seconds"}
     read = _from_scan(scanned, stages, spent, keep)
     first = {k: v for k, v in scan_stages.items() if k != "seconds"}
-    return replace(read, stages={**read.stages, "reader": CLOSER_READER, "first_look": first}), spent, None
+    return replace(read, stages={**read.stages, "reader": CLOSER_SCAN, "first_look": first}), spent, None
+
+
+def _graph_closer(photo: Photo, options: dict, first: DecodeResult):
+    """The graph decoder's second look, at ``Settings.closer`` × its working scale, at a
+    refused vote (``first``) that ``Settings.closer_exact`` start crossings read exactly; it
+    counts only where it reads the same bits, so not at all where those failed their check or
+    hold no 1. Returns as :func:`_look_closer`."""
+    settings = options.get("settings") or Settings()
+    if (first.check == "failed" or "1" not in first.bits
+            or first.stages.get("exact_starts", 0) < settings.closer_exact):
+        return None, 0.0, None
+    again = decode_image(photo, **{**options, "settings": settings.looking_closer()})
+    if again.found and again.bits == first.bits:
+        return replace(again, stages={**again.stages, "reader": CLOSER_GRAPH, "first_look": first.stages}), \
+            again.seconds, None
+    reason = again.reason if not again.found else "the closer look read other bits"
+    return None, again.seconds, {"reason": reason, "bits": again.bits, "exact_starts": again.stages.get("exact_starts"),
+                                 "min_margin": again.stages.get("min_margin"), "scale": again.stages.get("scale")}
 
 
 def _agree(result: DecodeResult, scan_stages: dict, paths: list) -> bool:
