@@ -120,7 +120,7 @@ def read_votes(photo, name: str, truth: str) -> Vote:
     closer_found = voted and scan_decode(photo, bits=BITS, check="none", stages=closer,
                                          settings=ScanSettings().looking_closer()) is not None
     again = None
-    if graph.bits and g.get("exact_starts", 0) >= Settings().closer_exact:
+    if not _blank(graph.bits) and g.get("exact_starts", 0) >= Settings().closer_exact:  # (as read_tag)
         again = decode_image(photo, bits=BITS, check="none", settings=Settings().looking_closer())
     a = again.stages if again is not None else {}
     return Vote(name, truth, scanned is not None, bool(st.get("untagged")), voted,
@@ -168,8 +168,8 @@ def vote_arrays(votes: list[Vote]) -> dict:
     a["graph_closer_voted"] = np.array([not _blank(v.graph_closer_bits) for v in votes])
     a["graph_closer_right"] = np.array([v.graph_closer_bits == v.truth for v in votes])
     a["graph_closer_same"] = np.array([bool(v.graph_bits) and v.graph_closer_bits == v.graph_bits for v in votes])
-    a["graph_looks_closer"] = np.array([bool(v.graph_bits) for v in votes]) & (a["graph_exact"] >= Settings().closer_exact)
     a["graph_voted"] = np.array([not _blank(v.graph_bits) for v in votes])
+    a["graph_looks_closer"] = a["graph_voted"] & (a["graph_exact"] >= Settings().closer_exact)
     a["agree_bits"] = np.array([bool(v.scan_bits) and v.graph_bits == v.scan_bits for v in votes])
     return a
 

@@ -56,7 +56,7 @@ def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeRes
     :func:`_graph_closer`). ``options`` as for :func:`decode_image` (``keep_detail``
     also keeps the profile reader's lines for the overlay). A refusal carries the reasons of
     every reader asked (``reason`` of the last, ``stages["scan"]["reason"]`` of the profile
-    reader, ``stages["scan"]["closer"]`` of its closer look).
+    reader, ``stages["scan"]["closer"]`` and ``stages["closer"]`` of the closer looks).
     """
     if reader not in READERS:
         raise ValueError(f"unknown reader {reader!r}")
