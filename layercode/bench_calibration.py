@@ -108,6 +108,7 @@ def read_votes(photo, name: str, truth: str) -> Vote:
     """Both readers' votes on ``photo`` (raw ``BITS`` bits, length hint), and their closer
     looks where their first voted."""
     from layercode.decode import Settings, decode_image
+    from layercode.decode.readers import graph_looks_closer
     from layercode.decode.scan import ScanSettings, scan_decode
 
     st: dict = {}
@@ -120,7 +121,7 @@ def read_votes(photo, name: str, truth: str) -> Vote:
     closer_found = voted and scan_decode(photo, bits=BITS, check="none", stages=closer,
                                          settings=ScanSettings().looking_closer()) is not None
     again = None
-    if not _blank(graph.bits) and g.get("exact_starts", 0) >= Settings().closer_exact:  # (as read_tag)
+    if graph_looks_closer(graph):
         again = decode_image(photo, bits=BITS, check="none", settings=Settings().looking_closer())
     a = again.stages if again is not None else {}
     return Vote(name, truth, scanned is not None, bool(st.get("untagged")), voted,

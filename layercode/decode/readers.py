@@ -41,11 +41,15 @@ def _scan(photo: Photo, options: dict, closer: bool = False) -> tuple[object, di
     return scan_decode(photo, stages=stages, settings=settings, **scan_options), stages
 
 
+def _without_seconds(stages: dict) -> dict:
+    return {k: v for k, v in stages.items() if k != "seconds"}
+
+
 def _from_scan(scanned, stages: dict, seconds: float, keep_detail: bool) -> DecodeResult:
     return DecodeResult(True, bits=scanned.bits, id=scanned.id, check=scanned.check,
                         confidence=scanned.confidence, paths=scanned.profiles, seconds=seconds,
                         format=scanned.format,
-                        stages={"scan": {k: v for k, v in stages.items() if k != "seconds"}, "reader": "scan"},
+                        stages={"scan": _without_seconds(stages), "reader": "scan"},
                         detail={"profile_lines": scanned.lines} if keep_detail else None)
 
 
@@ -79,12 +83,12 @@ def read_tag(photo: Photo, reader: str = DEFAULT_READER, **options) -> DecodeRes
     voted = scan_stages.get("voted")
     result = decode_image(photo, **{**options, "keep_detail": keep or bool(voted)})
     if reader == "graph":
-        again, spent, _ = _graph_closer(photo, options, result) if not result.found else (None, 0.0, None)
+        again, spent, _ = _graph_closer(photo, options, result)
         return result if again is None else replace(again, seconds=result.seconds + spent)
     paths = (result.detail or {}).get("paths") or []
     if not keep and result.detail is not None:
         result = replace(result, detail=None)
-    stages = {**result.stages, "scan": {k: v for k, v in scan_stages.items() if k != "seconds"}}
+    stages = {**result.stages, "scan": _without_seconds(scan_stages)}
     if result.found:
         stages["reader"] = "graph"
         stages["scan_reason"] = scan_stages.get("reason", "")
@@ -128,20 +132,27 @@ def _look_closer(photo: Photo, options: dict, scan_stages: dict, keep: bool):
     scanned, stages = _scan(photo, options, closer=True)
     spent = stages.get("seconds", 0.0)
     if scanned is None:
-        return None, spent, {k: v for k, v in stages.items() if k != "seconds"}
+        return None, spent, _without_seconds(stages)
     read = _from_scan(scanned, stages, spent, keep)
-    first = {k: v for k, v in scan_stages.items() if k != "seconds"}
-    return replace(read, stages={**read.stages, "reader": CLOSER_SCAN, "first_look": first}), spent, None
+    return replace(read, stages={**read.stages, "reader": CLOSER_SCAN, "first_look": _without_seconds(scan_stages)}), \
+        spent, None
+
+
+def graph_looks_closer(vote: DecodeResult, settings: Settings = Settings()) -> bool:
+    """Whether the graph decoder's vote ``vote`` (read or refused) is one it would look at
+    again: ``settings.closer_exact`` start crossings read it exactly, and its bits could
+    pass (the second look must read the same bits: not where they failed their check or
+    hold no 1)."""
+    return (vote.check != "failed" and "1" in vote.bits
+            and vote.stages.get("exact_starts", 0) >= settings.closer_exact)
 
 
 def _graph_closer(photo: Photo, options: dict, first: DecodeResult):
     """The graph decoder's second look, at ``Settings.closer`` × its working scale, at a
-    refused vote (``first``) that ``Settings.closer_exact`` start crossings read exactly; it
-    counts only where it reads the same bits, so not at all where those failed their check or
-    hold no 1. Returns as :func:`_look_closer`."""
+    refused vote (``first``) that :func:`graph_looks_closer`; it counts only where it reads
+    the same bits. Returns as :func:`_look_closer`."""
     settings = options.get("settings") or Settings()
-    if (first.check == "failed" or "1" not in first.bits
-            or first.stages.get("exact_starts", 0) < settings.closer_exact):
+    if first.found or not graph_looks_closer(first, settings):
         return None, 0.0, None
     again = decode_image(photo, **{**options, "settings": settings.looking_closer()})
     if again.found and again.bits == first.bits:
