@@ -135,18 +135,13 @@ def uneven_table(shape: tuple[int, int], low: float = 100.0, high: float = 160.0
     return np.stack([level, level, level * np.float32(1.05)], -1)
 
 
-def jpeg_photo(rgba, background=(128, 128, 136), noise: float = 2.0, quality: int = 90, blur: float = 0.0):
-    """The render ``rgba`` (H×W×4 uint8) as a photo: composited on ``background`` (an sRGB
-    colour, or a table image H×W×3, e.g. :func:`uneven_table`), blurred by a Gaussian of
-    ``blur`` px (a lens out of focus), with Gaussian sensor noise (8-bit levels), saved as a
-    JPEG with 4:2:0 chroma and read back by ``read_photo`` (no alpha; the decoder finds the
-    object against the background)."""
-    import os
-    import tempfile
-
+def write_jpeg_photo(rgba, path, background=(128, 128, 136), noise: float = 2.0, quality: int = 90,
+                     blur: float = 0.0) -> None:
+    """Save the render ``rgba`` (H×W×4 uint8) to ``path`` as a photo: composited on
+    ``background`` (an sRGB colour, or a table image H×W×3, e.g. :func:`uneven_table`),
+    blurred by a Gaussian of ``blur`` px (a lens out of focus), with Gaussian sensor noise
+    (8-bit levels), as a JPEG with 4:2:0 chroma, as phones save."""
     from PIL import Image
-
-    from layercode.decode import read_photo
 
     cover = rgba[..., 3:4].astype(np.float32) / 255
     rgb = rgba[..., :3] * cover + np.float32(background) * (1 - cover)
@@ -155,10 +150,21 @@ def jpeg_photo(rgba, background=(128, 128, 136), noise: float = 2.0, quality: in
 
         rgb = cv2.GaussianBlur(rgb, (0, 0), blur)
     rgb += np.random.default_rng(0).normal(0, noise, rgb.shape).astype(np.float32)
+    Image.fromarray(np.clip(rgb + 0.5, 0, 255).astype(np.uint8)).save(path, quality=quality, subsampling=2)
+
+
+def jpeg_photo(rgba, background=(128, 128, 136), noise: float = 2.0, quality: int = 90, blur: float = 0.0):
+    """:func:`write_jpeg_photo` to a temporary file, read back by ``read_photo`` (no alpha;
+    the decoder finds the object against the background)."""
+    import os
+    import tempfile
+
+    from layercode.decode import read_photo
+
     handle, path = tempfile.mkstemp(suffix=".jpg")
     os.close(handle)
     try:
-        Image.fromarray(np.clip(rgb + 0.5, 0, 255).astype(np.uint8)).save(path, quality=quality, subsampling=2)
+        write_jpeg_photo(rgba, path, background, noise, quality, blur)
         return read_photo(path)
     finally:
         os.unlink(path)

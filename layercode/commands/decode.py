@@ -138,17 +138,20 @@ def _decode_one(task, raise_errors: bool = False):
     """Read one photo and its tag, and write its overlay: (image, result without its detail,
     None) or (image, None, (message, hint)) on a bad input (raised with ``raise_errors``)."""
     image, reader, options, overlay = task
-    from layercode.decode import read_photo
+    from layercode.decode import read_for_decoding, read_photo
     from layercode.decode.readers import read_tag
 
     try:
-        photo = read_photo(image)
+        # (the overlay is drawn on the photo as it is, so it is read whole)
+        photo = read_photo(image) if overlay else read_for_decoding(image)
         result = read_tag(photo, reader, keep_detail=bool(overlay), **options)
     except LayerCodeError as exc:
         if raise_errors:
             raise
         return image, None, (exc.message, exc.hint)
     result.file = image
+    if photo.file_scale < 1:
+        result.stages["file_scale"] = photo.file_scale  # (decoded at this size: stripes wide enough)
     if overlay:
         import cv2
 

@@ -23,11 +23,12 @@ import numpy as np
 
 from layercode import codec
 from layercode.decode import ratios, regions, segment, walk
-from layercode.decode.io import MAX_PIXELS, Photo, photo_from_array, read_photo, rgb_part
+from layercode.decode.io import MAX_PIXELS, REDUCTIONS, Photo, photo_from_array, read_photo, rgb_part
 from layercode.decode.result import BLANK_REASON, DecodeResult, vote_confidence
 from layercode.payload import PayloadFormat, decode_payload, format_for, total_bits
 
-__all__ = ["decode_image", "decode_file", "DecodeResult", "Settings", "read_photo", "photo_from_array"]
+__all__ = ["decode_image", "decode_file", "DecodeResult", "Settings", "read_photo", "read_for_decoding",
+           "photo_from_array"]
 
 
 @dataclass(frozen=True)
@@ -265,6 +266,8 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     rule = walk.StepRule(log_m, log_n, levels=settings.level_bits)
     starts = walk.start_crossings(graph, rule)
     stages["starts"] = len(starts)
+    if detail is not None:
+        detail.update(graph=graph, starts=starts, rule=rule)
     max_pairs = total_bits(PayloadFormat(bits, check, ecc_symbols)) + 2 if bits is not None else 130
     clock.lap('graph')
     taken: list = []
@@ -339,9 +342,49 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     return result
 
 
+def stripe_width_px(photo: Photo, settings: Settings = Settings()) -> float:
+    """Median stripe width (px of ``photo``) seen by the graph decoder's first look; NaN
+    where it sees no object or no stripes."""
+    probe = min(1.0, settings.probe_side_px / max(photo.rgb.shape[:2]))
+    linear = photo.alpha is not None or not settings.gamma_photos
+    _, _, _, labels, _ = _labels_at(photo, probe, None, None, None, linear=linear)
+    return math.nan if labels is None else regions.layer_width(labels) / probe
+
+
+LARGE_JPEG_PX = 24_000_000
+"""JPEGs of this many pixels or more (a phone's 48 Mpx mode, a camera's 24–45 Mpx) may be
+decoded at a reduced size. Whole, a 38 Mpx JPEG takes 0.40 s to decode on this machine; the
+look at 1/8 that decides costs about 0.05 s, so smaller photos are always read whole."""
+
+
+def read_for_decoding(path: str | os.PathLike, max_pixels: int = MAX_PIXELS,
+                      settings: Settings = Settings()) -> Photo:
+    """Read ``path`` safely (:func:`read_photo`) at the size the readers need: a large JPEG
+    (:data:`LARGE_JPEG_PX`) whose stripes are wide is decoded at 1/2, 1/4 or 1/8 of its size,
+    keeping its stripes at least twice as wide as the widest any reader works at (the graph
+    decoder's closer look); anything else is read whole. The stripes are measured on a
+    first copy decoded at 1/8 or 1/4 (long side ≥ the first look's)."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as img:
+            jpeg, (width, height) = img.format == "JPEG", img.size
+    except Exception:  # (read_photo says what is wrong with the file)
+        jpeg, width, height = False, 0, 0
+    first = max((r for r in REDUCTIONS if max(width, height) // r >= settings.probe_side_px), default=1)
+    if not jpeg or width * height < LARGE_JPEG_PX or first == 1:
+        return read_photo(path, max_pixels=max_pixels)
+    glance = read_photo(path, max_pixels=max_pixels, reduce=first)
+    stripes = stripe_width_px(glance, settings) / glance.file_scale  # (px of the file)
+    wanted = 2 * settings.target_width_px * settings.closer
+    reduce = max((r for r in REDUCTIONS if stripes / r >= wanted), default=1) if math.isfinite(stripes) else 1
+    return glance if reduce == first else read_photo(path, max_pixels=max_pixels, reduce=reduce)
+
+
 def decode_file(path: str | os.PathLike, *, max_pixels: int = MAX_PIXELS, **kwargs) -> DecodeResult:
-    """Read ``path`` safely and decode it (see :func:`decode_image`); ``seconds`` excludes reading."""
-    photo = read_photo(path, max_pixels=max_pixels)
+    """Read ``path`` safely at the size the readers need (:func:`read_for_decoding`) and
+    decode it (see :func:`decode_image`); ``seconds`` excludes reading."""
+    photo = read_for_decoding(path, max_pixels=max_pixels)
     result = decode_image(photo, **kwargs)
     result.file = os.fspath(path)
     return result

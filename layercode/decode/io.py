@@ -23,13 +23,16 @@ class Photo:
     """A decoded photo: ``rgb`` (H×W×3 uint8), ``alpha`` (H×W float32 in [0, 1]) or None,
     ``grey`` True when the file had no colour channels, ``chroma_step`` the spacing (px) of
     the file's colour samples: 2 for a JPEG with subsampled chroma (4:2:0, 4:2:2), whose
-    colours change only every other pixel while its lightness changes at every pixel."""
+    colours change only every other pixel while its lightness changes at every pixel;
+    ``file_scale`` the photo's pixels per pixel of the file (< 1 for a JPEG decoded at a
+    reduced size, :func:`read_photo`'s ``reduce``)."""
 
     rgb: np.ndarray
     alpha: np.ndarray | None
     grey: bool = False
     _rgba: np.ndarray | None = None
     chroma_step: int = 1
+    file_scale: float = 1.0
     _shrunk: tuple | None = None  # (scale, array) of the last shrunk() call
     _kept: dict | None = None  # kept() values by key
     _halves: list | None = None  # the photo, then halved once, twice, … (halved())
@@ -141,12 +144,20 @@ def photo_from_array(image: np.ndarray, alpha: np.ndarray | None = None) -> Phot
     return photo
 
 
-def read_photo(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> Photo:
+REDUCTIONS = (1, 2, 4, 8)
+"""The sizes a JPEG can be decoded at directly (1/1 … 1/8, by scaling its DCT blocks)."""
+
+
+def read_photo(path: str | os.PathLike, max_pixels: int = MAX_PIXELS, reduce: int = 1) -> Photo:
     """Read an image file safely (any format Pillow reads; 8/16-bit, grey, palette, RGBA).
 
     The size is read from the header and checked against ``max_pixels`` before any pixel
-    is decoded; truncated files are refused rather than read half-grey.
+    is decoded; truncated files are refused rather than read half-grey. ``reduce`` (one of
+    :data:`REDUCTIONS`): a JPEG is decoded at 1/``reduce`` of its size, several times
+    faster than whole (``file_scale`` says so); other formats are read whole.
     """
+    if reduce not in REDUCTIONS:
+        raise ValueError(f"reduce must be one of {REDUCTIONS} (got {reduce})")
     from PIL import Image, UnidentifiedImageError
 
     path = os.fspath(path)
@@ -175,9 +186,14 @@ def read_photo(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> Photo:
                     )
                 if width == 0 or height == 0:
                     raise LayerCodeError(f"{path} has no pixels ({width}×{height})")
+                chroma_step = _chroma_step(img)
+                if reduce > 1 and img.format == "JPEG":
+                    img.draft(img.mode, (max(1, width // reduce), max(1, height // reduce)))
                 img.load()
                 array = _pil_to_array(img)
-                chroma_step = _chroma_step(img)
+                file_scale = array.shape[1] / width
+                if file_scale < 1:  # (the chroma's blocks are scaled less: a colour sample per pixel)
+                    chroma_step = 1
     except LayerCodeError:
         raise
     except UnidentifiedImageError:
@@ -192,6 +208,7 @@ def read_photo(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> Photo:
         Image.MAX_IMAGE_PIXELS = saved
     photo = photo_from_array(array)
     photo.chroma_step = chroma_step
+    photo.file_scale = file_scale
     return photo
 
 

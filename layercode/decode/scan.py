@@ -523,13 +523,16 @@ def vote(strings: list[tuple]):
 
 def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, bits: int | None = None,
                 check: str = "crc8", ecc_symbols: int = 0, M: float | None = None, N: float = codec.DEFAULT_N,
-                settings: ScanSettings = ScanSettings(), stages: dict | None = None) -> ScanResult | None:
+                settings: ScanSettings = ScanSettings(), stages: dict | None = None,
+                detail: dict | None = None) -> ScanResult | None:
     """Read a tag by tracing profiles across the stripes; None (abstain) when in doubt.
 
     Inputs as :func:`layercode.decode.decode_image`: ``image`` a Photo or an array
     (``alpha`` optional), ``bits`` the ID length if known, ``check``/``ecc_symbols`` the
     payload format, ``M`` the bit ratio (estimated when None), ``N`` the marker thickness in
-    h. ``stages`` (a dict, optional) receives diagnostics, including ``reason`` on refusal.
+    h. ``stages`` (a dict, optional) receives diagnostics, including ``reason`` on refusal;
+    ``detail`` (a dict, optional) the profiles' run lengths (``runs``, working px) and the
+    ``log_m`` they were read with, once both are known (refused or not).
     """
     start = time.perf_counter()
     stages = {} if stages is None else stages
@@ -572,6 +575,8 @@ def scan_decode(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, b
         codec.check_parameters(M, N)
         log_m = math.log(M)
     stages["M_estimate"] = round(math.exp(log_m), 3)
+    if detail is not None:
+        detail.update(runs=runs, log_m=log_m)
     if log_m >= log_n - 0.1:
         return refuse(f"M = {math.exp(log_m):.2f} is not below N = {N}")
 
