@@ -47,20 +47,17 @@ def views(count: int, rng: random.Random) -> list[tuple[float, float]]:
     return out
 
 
-def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, verbose: bool = False,
-        reader: str = "both"):
+def tagged_meshes(limit: int, seed: int, copies: int = 3):
+    """The sampled meshes, each tagged along its longest axis with ``copies`` copies of the
+    24-bit ID 10,000,000 + its index with CRC-8: (file, mesh, plan, ID) each, the plan None
+    where the mesh is too small for the tag."""
     import trimesh
 
-    from layercode.benchstats import Tally
     from layercode.errors import LayerCodeError
     from layercode.mesh import extent_along, longest_axis
     from layercode.payload import PayloadFormat
     from layercode.plan import make_plan
 
-    tallies = {how: Tally(f"meshes {size}² at 1/{FARTHER} ({size // FARTHER}²)" if how == "farther"
-                          else f"meshes {size}², {how}") for how in READINGS}
-    skipped = 0
-    rng = random.Random(seed)
     fmt = PayloadFormat(bits=24, check="crc8")
     for index, path in enumerate(sample_meshes(limit, seed)):
         mesh = trimesh.load(gzip.open(path), file_type="ply")
@@ -68,8 +65,22 @@ def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, ver
         low, high = extent_along(mesh, axis)
         code = 10_000_000 + index
         try:
-            plan = make_plan(high - low, code, fmt, copies=3, axis=axis)
+            plan = make_plan(high - low, code, fmt, copies=copies, axis=axis)
         except LayerCodeError:
+            plan = None
+        yield path, mesh, plan, code
+
+
+def run(limit: int = 40, per_mesh: int = 2, size: int = 2048, seed: int = 7, verbose: bool = False,
+        reader: str = "both"):
+    from layercode.benchstats import Tally
+
+    tallies = {how: Tally(f"meshes {size}² at 1/{FARTHER} ({size // FARTHER}²)" if how == "farther"
+                          else f"meshes {size}², {how}") for how in READINGS}
+    skipped = 0
+    rng = random.Random(seed)
+    for path, mesh, plan, code in tagged_meshes(limit, seed):
+        if plan is None:
             skipped += 1
             continue
         for view in views(per_mesh, rng):

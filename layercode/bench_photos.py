@@ -14,7 +14,6 @@ and both — what a quality check waits for after the photo is taken.
 from __future__ import annotations
 
 import argparse
-import gzip
 import random
 import sys
 import tempfile
@@ -22,32 +21,19 @@ import time
 from pathlib import Path
 
 from layercode.benchstats import Tally, percentile
-from layercode.bench_meshes import DATA, sample_meshes, views, write_jpeg_photo
+from layercode.bench_meshes import DATA, tagged_meshes, views, write_jpeg_photo
 
 COPIES = 2
 
 
 def make_photos(folder: Path, limit: int, per_mesh: int, size: int, seed: int = 7) -> list[tuple[Path, int]]:
     """Render and save the photos into ``folder``: [(path, ID)]."""
-    import trimesh
-
-    from layercode.errors import LayerCodeError
-    from layercode.mesh import extent_along, longest_axis
-    from layercode.payload import PayloadFormat
-    from layercode.plan import make_plan
     from layercode.render import render_plan
 
     rng = random.Random(seed)
-    fmt = PayloadFormat(bits=24, check="crc8")
     out = []
-    for index, path in enumerate(sample_meshes(limit, seed)):
-        mesh = trimesh.load(gzip.open(path), file_type="ply")
-        axis = longest_axis(mesh)
-        low, high = extent_along(mesh, axis)
-        code = 10_000_000 + index
-        try:
-            plan = make_plan(high - low, code, fmt, copies=COPIES, axis=axis)
-        except LayerCodeError:
+    for _, mesh, plan, code in tagged_meshes(limit, seed, COPIES):
+        if plan is None:
             continue
         for view in views(per_mesh, rng):
             photo = folder / f"{code}_{view[0]:.0f}_{view[1]:.0f}.jpg"
