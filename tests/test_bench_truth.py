@@ -3,6 +3,7 @@ and do not find another code there."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -84,5 +85,9 @@ def test_the_bench_reports_each_render(capsys):
     assert len(lines) == len(list((DATA / "renders" / "successful").glob("*.png")))
     # every render read right has the right string somewhere in its measurements
     for line in lines:
+        starts = re.search(r"graph +(\d+) starts", line)
+        rows = re.search(r"profiles +(\d+) rows", line)
+        held = int(starts.group(1)) if starts else 0, int(rows.group(1)) if rows else 0
         if " right " in line:
-            assert " 0 starts" not in line or " 0 rows" not in line, line
+            assert max(held) > 0, line
+    assert any(" right " in line for line in lines)

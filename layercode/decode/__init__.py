@@ -165,9 +165,7 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     h0, w0 = photo.rgb.shape[:2]
 
     # 1. A coarse look: colours, object, stripe width.
-    probe = min(1.0, settings.probe_side_px / max(h0, w0))
-    linear = photo.alpha is not None or not settings.gamma_photos
-    mask, model, background, labels, _ = _labels_at(photo, probe, None, None, None, linear=linear)
+    probe, linear, (mask, model, background, labels, _) = _first_look(photo, settings)
     if labels is None:
         return _no_tag("no object in the photo (empty scene)", start, stages)
     stages["colour_separation"] = round(model.d, 2)
@@ -342,12 +340,19 @@ def decode_image(image: np.ndarray | Photo, alpha: np.ndarray | None = None, *, 
     return result
 
 
+def _first_look(photo: Photo, settings: Settings):
+    """The coarse look that starts :func:`decode_image`, with the photo's long side at
+    ``settings.probe_side_px``: (probe scale, linear colour features?, :func:`_labels_at`'s
+    (mask, model, background, labels, score))."""
+    probe = min(1.0, settings.probe_side_px / max(photo.rgb.shape[:2]))
+    linear = photo.alpha is not None or not settings.gamma_photos
+    return probe, linear, _labels_at(photo, probe, None, None, None, linear=linear)
+
+
 def stripe_width_px(photo: Photo, settings: Settings = Settings()) -> float:
     """Median stripe width (px of ``photo``) seen by the graph decoder's first look; NaN
     where it sees no object or no stripes."""
-    probe = min(1.0, settings.probe_side_px / max(photo.rgb.shape[:2]))
-    linear = photo.alpha is not None or not settings.gamma_photos
-    _, _, _, labels, _ = _labels_at(photo, probe, None, None, None, linear=linear)
+    probe, _, (_, _, _, labels, _) = _first_look(photo, settings)
     return math.nan if labels is None else regions.layer_width(labels) / probe
 
 
